@@ -1,0 +1,1 @@
+"""Pure numpy / OpenCV / scikit-learn: no Drake imports in this package."""

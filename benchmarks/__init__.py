@@ -1,0 +1,1 @@
+"""Speed and scale measurements run by `dwellcam bench` (ratios against in-run baselines)."""

@@ -1,0 +1,1 @@
+"""Scenario dataclasses (YAML) and the builders that wire Drake Diagrams."""

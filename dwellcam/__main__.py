@@ -1,0 +1,5 @@
+import sys
+
+from dwellcam.cli import main
+
+sys.exit(main())

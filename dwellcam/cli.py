@@ -1,0 +1,38 @@
+"""The `dwellcam` command line: one entry point, one module per subcommand.
+
+Each subcommand lives in `dwellcam/cmd_<name>.py` with `add_arguments(parser)` and
+`run(args) -> int`; a subcommand is listed here only once it works.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+SUBCOMMANDS: dict[str, str] = {
+    "workspace": "reachable workspace of the SPRK, certified pan square, field-of-view table",
+}
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="dwellcam",
+        description="Learn surgical camera viewpoints from demonstrations (dVRK + SPRK).",
+    )
+    subparsers = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    for name, help_text in SUBCOMMANDS.items():
+        module = importlib.import_module(f"dwellcam.cmd_{name}")
+        sub = subparsers.add_parser(name, help=help_text, description=module.__doc__)
+        module.add_arguments(sub)
+        sub.set_defaults(_run=module.run)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    return int(args._run(args) or 0)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

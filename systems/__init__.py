@@ -1,0 +1,1 @@
+"""Drake LeafSystems: each wraps one piece of analysis/ or one hardware port."""
