@@ -14,8 +14,6 @@ screen world +x is right and world +y is up. The right lens is ``baseline`` furt
 viewpoint of the paper's figure 2.
 """
 
-from __future__ import annotations
-
 import dataclasses
 
 import numpy as np
@@ -38,7 +36,7 @@ class EndoscopeCamera:
     near: float = 0.005
     far: float = 0.3
 
-    def validate(self) -> EndoscopeCamera:
+    def validate(self) -> "EndoscopeCamera":
         for field in ("width_px", "height_px"):
             value = getattr(self, field)
             if not (isinstance(value, int) and value >= 8):
@@ -53,7 +51,7 @@ class EndoscopeCamera:
             raise ValueError("camera clipping range must contain the working distance")
         return self
 
-    def with_size(self, width_px: int, height_px: int) -> EndoscopeCamera:
+    def with_size(self, width_px: int, height_px: int) -> "EndoscopeCamera":
         """The same field of view rendered at another image size (tests use small ones)."""
         return dataclasses.replace(self, width_px=int(width_px), height_px=int(height_px))
 

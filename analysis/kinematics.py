@@ -28,12 +28,11 @@ the angular velocity of P in B and the velocity of P's origin, both expressed in
 All functions are plain numpy and vectorised over leading batch dimensions where stated.
 """
 
-from __future__ import annotations
-
 import dataclasses
 import enum
 import math
 from pathlib import Path
+from typing import Optional
 
 import numpy as np
 
@@ -61,19 +60,13 @@ class StewartGeometry:
     wrong shapes, non-finite values and non-positive lengths, naming the field.
     """
 
-    base_points: np.ndarray = dataclasses.field(
-        default_factory=lambda: np.zeros((NUM_LEGS, 3))
-    )
+    base_points: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((NUM_LEGS, 3)))
     """(6, 3) m: servo axis centres b_i in B."""
 
-    platform_points: np.ndarray = dataclasses.field(
-        default_factory=lambda: np.zeros((NUM_LEGS, 3))
-    )
+    platform_points: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros((NUM_LEGS, 3)))
     """(6, 3) m: rod anchors p_i on the top plate, in P."""
 
-    horn_directions: np.ndarray = dataclasses.field(
-        default_factory=lambda: np.zeros(NUM_LEGS)
-    )
+    horn_directions: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(NUM_LEGS))
     """(6,) rad: azimuth beta_i of each horn at servo angle 0, about B's +z from +x."""
 
     horn_length: float = 0.0
@@ -90,7 +83,7 @@ class StewartGeometry:
     )
     """(2,) rad: (low, high) servo angle limits, the same for all legs."""
 
-    ball_joint_limit: float | None = None
+    ball_joint_limit: Optional[float] = None  # noqa: UP045 (Drake yaml needs typing.Optional)
     """rad, optional: the largest angle a rod may make with its ball joints' axes. The top
     joint's axis is fixed in P and the bottom joint's axis is fixed in the horn; both are the
     rod's direction at home. None: ball joints are not limited."""
@@ -99,7 +92,7 @@ class StewartGeometry:
     """(6,) servos mounted mirrored (tick direction reversed); used by servo drivers only."""
 
     @staticmethod
-    def sprk() -> StewartGeometry:
+    def sprk() -> "StewartGeometry":
         """The Stewart Platform Research Kit, from the stock SPRK firmware's constants."""
         pivot_radius = 3.0398 * INCH
         anchor_radius = 3.188 * INCH
@@ -140,7 +133,7 @@ class StewartGeometry:
 
     # ----------------------------------------------------------------------------- YAML
     @staticmethod
-    def load(path: str | Path) -> StewartGeometry:
+    def load(path: str | Path) -> "StewartGeometry":
         """Loads and validates a geometry YAML file (see models/sprk_geometry.yaml)."""
         from pydrake.common.yaml import yaml_load_typed  # Drake's YAML, no Diagram involved
 
@@ -162,7 +155,7 @@ class StewartGeometry:
         tmp.write_text(yaml_dump_typed(self))
         tmp.replace(path)
 
-    def validate(self, *, source: str = "StewartGeometry") -> StewartGeometry:
+    def validate(self, *, source: str = "StewartGeometry") -> "StewartGeometry":
         """Checks shapes, finiteness and signs in place (arrays become float ndarrays)."""
 
         def fail(field: str, expected: str, value) -> None:
@@ -222,7 +215,37 @@ class StewartGeometry:
         return float(np.mean(np.linalg.norm(self.platform_points[:, :2], axis=1)))
 
 
+_DERIVED: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
+
+
+def _derived(geometry: StewartGeometry) -> tuple[np.ndarray, np.ndarray]:
+    """(W^T of `_linear_leg_map`, home branches), cached by the geometry's values (the
+    dataclass is mutable, so the key is its content, not its identity)."""
+    key = (
+        np.asarray(geometry.base_points, dtype=float).tobytes(),
+        np.asarray(geometry.platform_points, dtype=float).tobytes(),
+        np.asarray(geometry.horn_directions, dtype=float).tobytes(),
+        geometry.horn_length,
+        geometry.rod_length,
+        geometry.home_height,
+    )
+    derived = _DERIVED.get(key)
+    if derived is None:
+        if len(_DERIVED) > 64:
+            _DERIVED.clear()
+        derived = (
+            np.ascontiguousarray(_linear_leg_map(geometry).T),
+            _compute_home_branches(geometry),
+        )
+        _DERIVED[key] = derived
+    return derived
+
+
 def _home_branches(geometry: StewartGeometry) -> np.ndarray:
+    return _derived(geometry)[1]
+
+
+def _compute_home_branches(geometry: StewartGeometry) -> np.ndarray:
     R, p = geometry.home_pose
     e, f, g = _leg_coefficients(geometry, _anchors(geometry, R, p))
     r = np.hypot(e, f)
@@ -243,6 +266,26 @@ def _wrap(angle: np.ndarray) -> np.ndarray:
 def _anchors(geometry: StewartGeometry, R_BP: np.ndarray, p_BP: np.ndarray) -> np.ndarray:
     """(..., 6, 3) platform anchors q_i = R_BP p_i + p_BP in B."""
     return np.matmul(geometry.platform_points, np.swapaxes(R_BP, -1, -2)) + p_BP[..., None, :]
+
+
+def _linear_leg_map(geometry: StewartGeometry) -> np.ndarray:
+    """(13, 30) W with [R00, R01, ..., R22, px, py, pz, 1] @ W = [lx, ly, lz, e, f] per leg."""
+    W = np.zeros((13, 30))
+    P, b = geometry.platform_points, geometry.base_points
+    for c in range(3):  # l_c = sum_j R_cj P_j + p_c - b_c
+        W[3 * c : 3 * c + 3, 6 * c : 6 * c + 6] = P.T
+        W[9 + c, 6 * c : 6 * c + 6] = 1.0
+        W[12, 6 * c : 6 * c + 6] = -b[:, c]
+    two_a = 2 * geometry.horn_length
+    W[:, 18:24] = two_a * W[:, 12:18]  # e = 2a lz
+    W[:, 24:30] = (
+        two_a
+        * (  # f = 2a (cos(beta) lx + sin(beta) ly)
+            np.cos(geometry.horn_directions) * W[:, 0:6]
+            + np.sin(geometry.horn_directions) * W[:, 6:12]
+        )
+    )
+    return W
 
 
 def _leg_coefficients(geometry: StewartGeometry, q: np.ndarray):
@@ -281,9 +324,7 @@ class IkResult:
         return [f"leg {i}: {LegStatus(int(c)).name}" for i, c in enumerate(status) if c != 0]
 
 
-def inverse_kinematics(
-    geometry: StewartGeometry, R_BP: np.ndarray, p_BP: np.ndarray
-) -> IkResult:
+def inverse_kinematics(geometry: StewartGeometry, R_BP: np.ndarray, p_BP: np.ndarray) -> IkResult:
     """Closed-form servo angles for the absolute pose(s) of P in B.
 
     Args:
@@ -301,28 +342,51 @@ def inverse_kinematics(
     R_BP = np.broadcast_to(R_BP, (*batch, 3, 3))
     p_BP = np.broadcast_to(p_BP, (*batch, 3))
 
-    q = _anchors(geometry, R_BP, p_BP)
-    e, f, g = _leg_coefficients(geometry, q)
-    r = np.sqrt(e * e + f * f)
+    # One matrix product gives l = R p_i + p - b_i and e, f for all legs (all linear in the
+    # entries of R and p): W^T [R00..R22, p, 1]^T -> rows [lx, ly, lz, e, f] x 6 legs. Working
+    # leg-major (rows of n contiguous numbers) keeps every elementwise pass contiguous.
+    n = math.prod(batch)
+    X = np.empty((13, n))
+    X[:9] = R_BP.reshape(n, 9).T
+    X[9:12] = p_BP.reshape(n, 3).T
+    X[12] = 1.0
+    W_T, branches = _derived(geometry)
+    Y = W_T @ X
+    lx, ly, lz, e, f = Y[0:6], Y[6:12], Y[12:18], Y[18:24], Y[24:30]
+    a, s = geometry.horn_length, geometry.rod_length
+    g = lx * lx
+    g += ly * ly
+    g += lz * lz
+    g -= s * s - a * a
+    r = e * e
+    r += f * f
+    np.sqrt(r, out=r)
 
     with np.errstate(invalid="ignore", divide="ignore"):
         ratio = g / r
         delta = np.arccos(np.clip(ratio, -1.0, 1.0))
     # atan2 in (-pi, pi] and delta in [0, pi]: one conditional wrap suffices.
-    alpha = np.arctan2(e, f) + geometry.home_branches * delta
-    alpha = np.where(alpha > np.pi, alpha - 2 * np.pi, alpha)
-    alpha = np.where(alpha <= -np.pi, alpha + 2 * np.pi, alpha)
+    alpha = np.arctan2(e, f)
+    alpha += branches[:, None] * delta
+    alpha[alpha > np.pi] -= 2 * np.pi
+    alpha[alpha <= -np.pi] += 2 * np.pi
 
-    finite = np.isfinite(r) & np.isfinite(g)
     status = np.zeros(alpha.shape, dtype=np.int8)
     low, high = geometry.servo_limits
     status[~((alpha >= low) & (alpha <= high))] = LegStatus.SERVO_LIMIT
     status[~(np.abs(ratio) <= 1.0)] = LegStatus.NO_SOLUTION
+    status[~(np.isfinite(r) & np.isfinite(g))] = LegStatus.NON_FINITE
+    alpha[status != 0] = np.nan
+    alpha = alpha.T.reshape(*batch, 6)
+    status = status.T.reshape(*batch, 6)
     if geometry.ball_joint_limit is not None:
-        bent = _ball_joint_angles(geometry, R_BP, q, alpha).max(axis=-1)
-        status[(status == 0) & ~(bent <= geometry.ball_joint_limit)] = LegStatus.BALL_JOINT_LIMIT
-    status[~finite] = LegStatus.NON_FINITE
-    alpha = np.where(status == 0, alpha, np.nan)
+        q = _anchors(geometry, R_BP, p_BP)
+        with np.errstate(invalid="ignore"):
+            bent = _ball_joint_angles(geometry, R_BP, q, alpha).max(axis=-1) > (
+                geometry.ball_joint_limit
+            )
+        status[(status == 0) & bent] = LegStatus.BALL_JOINT_LIMIT
+        alpha = np.where(status == 0, alpha, np.nan)
     return IkResult(angles=alpha, leg_status=status)
 
 
@@ -331,9 +395,7 @@ def horn_tips(geometry: StewartGeometry, angles: np.ndarray) -> np.ndarray:
     angles = np.asarray(angles, dtype=float)
     beta = geometry.horn_directions
     cos_alpha = np.cos(angles)
-    offset = np.stack(
-        [cos_alpha * np.cos(beta), cos_alpha * np.sin(beta), np.sin(angles)], axis=-1
-    )
+    offset = np.stack([cos_alpha * np.cos(beta), cos_alpha * np.sin(beta), np.sin(angles)], axis=-1)
     return geometry.base_points + geometry.horn_length * offset
 
 
@@ -350,9 +412,7 @@ def _home_rod_directions(geometry: StewartGeometry) -> tuple[np.ndarray, np.ndar
     """Home rod unit vectors: (6, 3) in P (top joint axes) and (6, 2) in each horn's
     (radial, up) plane coordinates relative to the horn (bottom joint axes)."""
     R, p = geometry.home_pose
-    ik = inverse_kinematics(
-        dataclasses.replace(geometry, ball_joint_limit=None), R, p
-    )
+    ik = inverse_kinematics(dataclasses.replace(geometry, ball_joint_limit=None), R, p)
     q = _anchors(geometry, R, p)
     rod = q - horn_tips(geometry, ik.angles)
     rod /= np.linalg.norm(rod, axis=-1, keepdims=True)
@@ -426,11 +486,12 @@ def rotation_from_vector(w) -> np.ndarray:
     else:
         c, s = math.cos(theta), math.sin(theta) / theta
         one_minus_c = (1.0 - c) / (theta * theta)
+    k = one_minus_c
     return np.array(
         [
-            [c + one_minus_c * wx * wx, one_minus_c * wx * wy - s * wz, one_minus_c * wx * wz + s * wy],
-            [one_minus_c * wx * wy + s * wz, c + one_minus_c * wy * wy, one_minus_c * wy * wz - s * wx],
-            [one_minus_c * wx * wz - s * wy, one_minus_c * wy * wz + s * wx, c + one_minus_c * wz * wz],
+            [c + k * wx * wx, k * wx * wy - s * wz, k * wx * wz + s * wy],
+            [k * wx * wy + s * wz, c + k * wy * wy, k * wy * wz - s * wx],
+            [k * wx * wz - s * wy, k * wy * wz + s * wx, c + k * wz * wz],
         ]
     )
 

@@ -1,0 +1,45 @@
+"""Speed figures, each a ratio against a baseline measured in the same run (see
+benchmarks/). Prints the figures beside the goals; `--json` writes them."""
+
+import argparse
+import importlib
+import json
+from pathlib import Path
+
+BENCHMARKS = {
+    "kinematics": "batch IK vs a per-pose Python loop; FK time and iterations",
+}
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "names",
+        nargs="*",
+        metavar="NAME",
+        help=f"which benchmarks (default: all): {', '.join(BENCHMARKS)}",
+    )
+    parser.add_argument("--json", type=Path, default=None, help="write all figures as JSON")
+
+
+def run(args: argparse.Namespace) -> int:
+    unknown = sorted(set(args.names) - set(BENCHMARKS))
+    if unknown:
+        raise SystemExit(
+            f"dwellcam bench: unknown benchmark {unknown}; choose from {list(BENCHMARKS)}"
+        )
+    results = {}
+    for name in args.names or list(BENCHMARKS):
+        module = importlib.import_module(f"dwellcam.benchmarks.{name}")
+        print(f"== {name}: {BENCHMARKS[name]}")
+        figures = module.run()
+        goals = getattr(module, "GOALS", {})
+        for key, value in figures.items():
+            goal = f"   (goal {goals[key]})" if key in goals else ""
+            shown = f"{value:.4g}" if isinstance(value, float) else str(value)
+            print(f"  {key:40s} {shown:>12s}{goal}")
+        results[name] = figures
+    if args.json:
+        tmp = args.json.with_name(args.json.name + ".tmp")
+        tmp.write_text(json.dumps(results, indent=2))
+        tmp.replace(args.json)
+    return 0
