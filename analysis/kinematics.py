@@ -215,13 +215,11 @@ class StewartGeometry:
         return float(np.mean(np.linalg.norm(self.platform_points[:, :2], axis=1)))
 
 
-_DERIVED: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
+_DERIVED: dict[tuple, tuple[np.ndarray, np.ndarray, tuple]] = {}
 
 
-def _derived(geometry: StewartGeometry) -> tuple[np.ndarray, np.ndarray]:
-    """(W^T of `_linear_leg_map`, home branches), cached by the geometry's values (the
-    dataclass is mutable, so the key is its content, not its identity)."""
-    key = (
+def _key(geometry: StewartGeometry) -> tuple:
+    return (
         np.asarray(geometry.base_points, dtype=float).tobytes(),
         np.asarray(geometry.platform_points, dtype=float).tobytes(),
         np.asarray(geometry.horn_directions, dtype=float).tobytes(),
@@ -229,13 +227,43 @@ def _derived(geometry: StewartGeometry) -> tuple[np.ndarray, np.ndarray]:
         geometry.rod_length,
         geometry.home_height,
     )
+
+
+def _scalar_legs(geometry: StewartGeometry, branches: np.ndarray) -> tuple:
+    """Per-leg float constants for the single-pose IK: (px, py, pz, bx, by, bz, 2a cos(beta),
+    2a sin(beta), branch) per leg."""
+    two_a = 2 * geometry.horn_length
+    return tuple(
+        (
+            *map(float, anchor),
+            *map(float, b),
+            two_a * math.cos(beta),
+            two_a * math.sin(beta),
+            float(branch),
+        )
+        for anchor, b, beta, branch in zip(
+            geometry.platform_points,
+            geometry.base_points,
+            geometry.horn_directions,
+            branches,
+            strict=True,
+        )
+    )
+
+
+def _derived(geometry: StewartGeometry) -> tuple[np.ndarray, np.ndarray, tuple]:
+    """(W^T of `_linear_leg_map`, home branches, `_scalar_legs`), cached by the geometry's
+    values (the dataclass is mutable, so the key is its content, not its identity)."""
+    key = _key(geometry)
     derived = _DERIVED.get(key)
     if derived is None:
         if len(_DERIVED) > 64:
             _DERIVED.clear()
+        branches = _compute_home_branches(geometry)
         derived = (
             np.ascontiguousarray(_linear_leg_map(geometry).T),
-            _compute_home_branches(geometry),
+            branches,
+            _scalar_legs(geometry, branches),
         )
         _DERIVED[key] = derived
     return derived
@@ -311,10 +339,12 @@ class IkResult:
     leg_status: np.ndarray
     """(..., 6) int8 `LegStatus` codes: the first reason a leg failed."""
 
-    @property
-    def reachable(self) -> np.ndarray:
-        """(...) bool: every leg OK."""
-        return np.all(self.leg_status == LegStatus.OK, axis=-1)
+    reachable: np.ndarray = None
+    """(...) bool: every leg OK (derived from leg_status when not given)."""
+
+    def __post_init__(self):
+        if self.reachable is None:
+            object.__setattr__(self, "reachable", np.all(self.leg_status == LegStatus.OK, axis=-1))
 
     def reasons(self) -> list[str]:
         """For a single pose: one line per failing leg, e.g. 'leg 2: SERVO_LIMIT'."""
@@ -338,6 +368,8 @@ def inverse_kinematics(geometry: StewartGeometry, R_BP: np.ndarray, p_BP: np.nda
     """
     R_BP = np.asarray(R_BP, dtype=float)
     p_BP = np.asarray(p_BP, dtype=float)
+    if R_BP.shape == (3, 3) and p_BP.shape == (3,) and geometry.ball_joint_limit is None:
+        return _inverse_kinematics_single(geometry, R_BP, p_BP)
     batch = np.broadcast_shapes(R_BP.shape[:-2], p_BP.shape[:-1])
     R_BP = np.broadcast_to(R_BP, (*batch, 3, 3))
     p_BP = np.broadcast_to(p_BP, (*batch, 3))
@@ -350,7 +382,7 @@ def inverse_kinematics(geometry: StewartGeometry, R_BP: np.ndarray, p_BP: np.nda
     X[:9] = R_BP.reshape(n, 9).T
     X[9:12] = p_BP.reshape(n, 3).T
     X[12] = 1.0
-    W_T, branches = _derived(geometry)
+    W_T, branches, _ = _derived(geometry)
     Y = W_T @ X
     lx, ly, lz, e, f = Y[0:6], Y[6:12], Y[12:18], Y[18:24], Y[24:30]
     a, s = geometry.horn_length, geometry.rod_length
@@ -388,6 +420,56 @@ def inverse_kinematics(geometry: StewartGeometry, R_BP: np.ndarray, p_BP: np.nda
         status[(status == 0) & bent] = LegStatus.BALL_JOINT_LIMIT
         alpha = np.where(status == 0, alpha, np.nan)
     return IkResult(angles=alpha, leg_status=status)
+
+
+def _inverse_kinematics_single(
+    geometry: StewartGeometry, R_BP: np.ndarray, p_BP: np.ndarray
+) -> IkResult:
+    """The same closed form for one pose with Python floats: numpy's per-call overhead
+    dominates for six legs, and control loops call IK once per step."""
+    legs = _derived(geometry)[2]
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = R_BP.tolist()
+    px, py, pz = p_BP.tolist()
+    a, s = geometry.horn_length, geometry.rod_length
+    k = s * s - a * a
+    low, high = (float(v) for v in geometry.servo_limits)
+    angles, status = [], []
+    ok = True
+    for ax, ay, az, bx, by, bz, ca, sa, branch in legs:
+        lx = r00 * ax + r01 * ay + r02 * az + px - bx
+        ly = r10 * ax + r11 * ay + r12 * az + py - by
+        lz = r20 * ax + r21 * ay + r22 * az + pz - bz
+        e = 2 * a * lz
+        f = ca * lx + sa * ly
+        g = lx * lx + ly * ly + lz * lz - k
+        r = math.sqrt(e * e + f * f)
+        if not (math.isfinite(r) and math.isfinite(g)):
+            angles.append(math.nan)
+            status.append(LegStatus.NON_FINITE)
+            ok = False
+            continue
+        if not abs(g) <= r:
+            angles.append(math.nan)
+            status.append(LegStatus.NO_SOLUTION)
+            ok = False
+            continue
+        alpha = math.atan2(e, f) + branch * math.acos(max(-1.0, min(1.0, g / r)))
+        if alpha > math.pi:
+            alpha -= 2 * math.pi
+        elif alpha <= -math.pi:
+            alpha += 2 * math.pi
+        if low <= alpha <= high:
+            angles.append(alpha)
+            status.append(LegStatus.OK)
+        else:
+            angles.append(math.nan)
+            status.append(LegStatus.SERVO_LIMIT)
+            ok = False
+    return IkResult(
+        angles=np.array(angles),
+        leg_status=np.array(status, dtype=np.int8),
+        reachable=np.bool_(ok),
+    )
 
 
 def horn_tips(geometry: StewartGeometry, angles: np.ndarray) -> np.ndarray:
@@ -690,3 +772,20 @@ def pose_from_offsets(geometry: StewartGeometry, offsets: np.ndarray):
     offsets = np.asarray(offsets, dtype=float)
     p = offsets[..., :3] + np.array([0.0, 0.0, geometry.home_height])
     return rpy_to_rotation(offsets[..., 3:]), p
+
+
+def rotation_to_rpy(R: np.ndarray) -> np.ndarray:
+    """(3, 3) -> (3,) roll, pitch, yaw with R = Rz(yaw) Ry(pitch) Rx(roll), pitch in
+    [-pi/2, pi/2] (Drake's RollPitchYaw convention)."""
+    R = np.asarray(R, dtype=float)
+    pitch = math.atan2(-R[2, 0], math.hypot(R[0, 0], R[1, 0]))
+    roll = math.atan2(R[2, 1], R[2, 2])
+    yaw = math.atan2(R[1, 0], R[0, 0])
+    return np.array([roll, pitch, yaw])
+
+
+def offsets_from_pose(geometry: StewartGeometry, R_BP: np.ndarray, p_BP: np.ndarray) -> np.ndarray:
+    """(6,) offsets about home [x, y, z, roll, pitch, yaw] of one pose; the inverse of
+    `pose_from_offsets` (away from pitch = +-90 deg)."""
+    p = np.asarray(p_BP, dtype=float) - np.array([0.0, 0.0, geometry.home_height])
+    return np.concatenate([p, rotation_to_rpy(R_BP)])

@@ -31,14 +31,16 @@ class StewartPlatformIk(LeafSystem):
         )
         home = inverse_kinematics(geometry, *geometry.home_pose).angles
         self._held = self.DeclareDiscreteState(home)
-        self.DeclareVectorOutputPort("servo_angles", 6, self._calc_servo_angles)
+        self._servo_angles = self.DeclareVectorOutputPort(
+            "servo_angles", 6, self._calc_servo_angles
+        )
         self.DeclareVectorOutputPort("reachable", 1, self._calc_reachable)
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._store_reachable)
 
     def _solve(self, context) -> np.ndarray | None:
-        X = self._X_BP_desired.Eval(context)
-        ik = inverse_kinematics(self._geometry, X.rotation().matrix(), X.translation())
-        return ik.angles if bool(ik.reachable) else None
+        X = self._X_BP_desired.Eval(context).GetAsMatrix4()
+        ik = inverse_kinematics(self._geometry, X[:3, :3], X[:3, 3])
+        return ik.angles if ik.reachable else None
 
     def _calc_servo_angles(self, context, output: BasicVector) -> None:
         angles = self._solve(context)
@@ -50,6 +52,8 @@ class StewartPlatformIk(LeafSystem):
         output.SetAtIndex(0, 0.0 if self._solve(context) is None else 1.0)
 
     def _store_reachable(self, context, discrete_state) -> None:
-        angles = self._solve(context)
-        if angles is not None:
-            discrete_state.get_mutable_vector(self._held).SetFromVector(angles)
+        # The output is cached: IK runs once per step. It is the reachable solution or the
+        # held command already, so storing it is always right.
+        discrete_state.get_mutable_vector(self._held).SetFromVector(
+            self._servo_angles.Eval(context)
+        )

@@ -1,0 +1,151 @@
+"""MeshcatMtm: a virtual master driven from the browser (sliders, keyboard, gamepad)."""
+
+import dataclasses
+import math
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.geometry import Meshcat
+from pydrake.math import RigidTransform, RollPitchYaw
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+
+@dataclasses.dataclass
+class MeshcatMtmConfig:
+    """Controls of the virtual master (all lengths in the master world Mw, m)."""
+
+    update_period: float = 0.02
+    """s between reads of the browser's controls."""
+    slider_range: float = 0.15
+    """m: the x, y, z sliders span +-slider_range about the start pose."""
+    key_step: float = 0.005
+    """m the master moves per arrow-key press (W/S move z)."""
+    gamepad_speed: float = 0.1
+    """m/s at full deflection of a gamepad's left stick (right stick vertical: z)."""
+    gamepad_deadband: float = 0.1
+    pedal_key: str = "Space"
+    """Key (JavaScript KeyboardEvent.code) that toggles the camera pedal; gamepad button 0
+    (A / cross) acts as the pedal while held."""
+    start_position: list[float] = dataclasses.field(default_factory=lambda: [0.0, 0.0, 0.0])
+    """m, the master's start position in Mw."""
+
+
+_KEYS = {
+    "ArrowLeft": (0, -1.0),
+    "ArrowRight": (0, 1.0),
+    "ArrowUp": (1, 1.0),
+    "ArrowDown": (1, -1.0),
+    "KeyW": (2, 1.0),
+    "KeyS": (2, -1.0),
+}
+_AXES = ("x", "y", "z")
+
+
+@dataclasses.dataclass
+class _MtmControls:
+    position: np.ndarray
+    yaw: float = 0.0
+    pedal_toggled: bool = False
+    pedal_clicks: int = 0
+    gamepad_pedal: bool = False
+    key_clicks: dict = dataclasses.field(default_factory=dict)
+
+
+class MeshcatMtm(LeafSystem):
+    """A master tool manipulator stand-in operated in Meshcat, so the rig can be tried
+    without a dVRK.
+
+    Controls (added to the Meshcat panel): sliders "MTM x/y/z (m)" and "MTM yaw (deg)";
+    arrow keys move x/y by `key_step`, W/S move z; the "Camera pedal" button (Space) toggles
+    the pedal; a gamepad's left stick drives x/y at up to `gamepad_speed`, its button 0 is
+    the pedal while held. Keys and gamepad move the sliders too, so they always show the pose.
+
+    Output ports (the same as every MTM source):
+      X_MwM: RigidTransform, the master tip in the master world (m).
+      camera_pedal: (1,) 1.0 pressed.
+      valid: (1,) always 1.0.
+    """
+
+    def __init__(self, *, meshcat: Meshcat, config: MeshcatMtmConfig):
+        super().__init__()
+        self._meshcat = meshcat
+        self._config = config
+        self._start = np.asarray(config.start_position, dtype=float)
+        for axis, value in zip(_AXES, self._start, strict=True):
+            meshcat.AddSlider(
+                f"MTM {axis} (m)",
+                min=value - config.slider_range,
+                max=value + config.slider_range,
+                step=0.001,
+                value=value,
+            )
+        meshcat.AddSlider("MTM yaw (deg)", min=-90, max=90, step=1, value=0)
+        self._pedal_button = "Camera pedal (Space)"
+        meshcat.AddButton(self._pedal_button, config.pedal_key)
+        for key in _KEYS:
+            meshcat.AddButton(f"MTM {key}", key)
+        self._controls = self.DeclareAbstractState(
+            AbstractValue.Make(_MtmControls(position=self._start.copy()))
+        )
+        self.DeclarePeriodicUnrestrictedUpdateEvent(config.update_period, 0.0, self._poll)
+        self.DeclareAbstractOutputPort(
+            "X_MwM", lambda: AbstractValue.Make(RigidTransform()), self._calc_pose
+        )
+        self.DeclareVectorOutputPort("camera_pedal", 1, self._calc_pedal)
+        self.DeclareVectorOutputPort("valid", 1, lambda context, out: out.SetAtIndex(0, 1.0))
+
+    def _poll(self, context, state) -> None:
+        meshcat, config = self._meshcat, self._config
+        old = context.get_abstract_state(self._controls).get_value()
+        position = np.array([meshcat.GetSliderValue(f"MTM {a} (m)") for a in _AXES])
+        key_clicks = {}
+        for key, (axis, sign) in _KEYS.items():
+            clicks = meshcat.GetButtonClicks(f"MTM {key}")
+            key_clicks[key] = clicks
+            position[axis] += sign * config.key_step * (clicks - old.key_clicks.get(key, 0))
+        gamepad = meshcat.GetGamepad()
+        gamepad_pedal = False
+        if gamepad.index is not None:
+            axes = np.asarray(gamepad.axes, dtype=float)
+            if len(axes) >= 2:
+                stick = np.where(np.abs(axes) > config.gamepad_deadband, axes, 0.0)
+                position[0] += stick[0] * config.gamepad_speed * config.update_period
+                position[1] -= stick[1] * config.gamepad_speed * config.update_period
+                if len(axes) >= 4:
+                    position[2] -= stick[3] * config.gamepad_speed * config.update_period
+            buttons = list(gamepad.button_values)
+            gamepad_pedal = bool(buttons) and buttons[0] > 0.5
+        low = self._start - config.slider_range
+        high = self._start + config.slider_range
+        position = np.clip(position, low, high)
+        for axis, value in zip(_AXES, position, strict=True):
+            meshcat.SetSliderValue(f"MTM {axis} (m)", float(value))
+        pedal_clicks = meshcat.GetButtonClicks(self._pedal_button)
+        toggled = old.pedal_toggled ^ bool((pedal_clicks - old.pedal_clicks) % 2)
+        new = _MtmControls(
+            position=position,
+            yaw=math.radians(meshcat.GetSliderValue("MTM yaw (deg)")),
+            pedal_toggled=toggled,
+            pedal_clicks=pedal_clicks,
+            gamepad_pedal=gamepad_pedal,
+            key_clicks=key_clicks,
+        )
+        state.get_mutable_abstract_state(self._controls).set_value(new)
+
+    def _calc_pose(self, context, output) -> None:
+        controls = context.get_abstract_state(self._controls).get_value()
+        output.set_value(RigidTransform(RollPitchYaw(0.0, 0.0, controls.yaw), controls.position))
+
+    def _calc_pedal(self, context, output: BasicVector) -> None:
+        controls = context.get_abstract_state(self._controls).get_value()
+        pressed = controls.pedal_toggled or controls.gamepad_pedal
+        output.SetAtIndex(0, float(pressed))
+
+    def remove_controls(self) -> None:
+        """Deletes this system's sliders and buttons from Meshcat."""
+        for axis in _AXES:
+            self._meshcat.DeleteSlider(f"MTM {axis} (m)", strict=False)
+        self._meshcat.DeleteSlider("MTM yaw (deg)", strict=False)
+        self._meshcat.DeleteButton(self._pedal_button, strict=False)
+        for key in _KEYS:
+            self._meshcat.DeleteButton(f"MTM {key}", strict=False)

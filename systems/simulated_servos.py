@@ -1,0 +1,45 @@
+"""SimulatedServos: commanded servo angles -> measured angles, like the SPRK's XL-320s."""
+
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+from dwellcam.analysis.kinematics import StewartGeometry, inverse_kinematics
+from dwellcam.analysis.servo_model import (
+    ServoModelConfig,
+    quantise_angles,
+    servo_step,
+    tick_signs,
+)
+
+
+class SimulatedServos(LeafSystem):
+    """Six position servos (analysis/servo_model.py): first-order response, speed limit,
+    tick quantisation of goals and readings, mirrored servos' tick direction.
+
+    Input ports:
+      servo_angles_commanded: (6,) rad goals.
+    Output ports:
+      servo_angles_measured: (6,) rad, the present positions as the servos report them
+        (whole ticks).
+
+    Discrete state: the true horn angles (6,), starting at home, stepped every `period` s.
+    """
+
+    def __init__(self, *, geometry: StewartGeometry, config: ServoModelConfig, period: float):
+        super().__init__()
+        self._config = config.validate()
+        self._sign = tick_signs(geometry.mirrored)
+        self._period = period
+        self._goals = self.DeclareVectorInputPort("servo_angles_commanded", 6)
+        home = inverse_kinematics(geometry, *geometry.home_pose).angles
+        self._angles = self.DeclareDiscreteState(home)
+        self.DeclareVectorOutputPort("servo_angles_measured", 6, self._calc_measured)
+        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
+
+    def _update(self, context, discrete_state) -> None:
+        angles = context.get_discrete_state(self._angles).get_value()
+        new = servo_step(self._config, angles, self._goals.Eval(context), self._period, self._sign)
+        discrete_state.get_mutable_vector(self._angles).SetFromVector(new)
+
+    def _calc_measured(self, context, output: BasicVector) -> None:
+        angles = context.get_discrete_state(self._angles).get_value()
+        output.SetFromVector(quantise_angles(self._config, angles, self._sign))
