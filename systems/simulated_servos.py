@@ -1,6 +1,6 @@
 """SimulatedServos: commanded servo angles -> measured angles, like the SPRK's XL-320s."""
 
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.systems.framework import LeafSystem
 
 from dwellcam.analysis.kinematics import StewartGeometry, inverse_kinematics
 from dwellcam.analysis.servo_model import (
@@ -21,7 +21,8 @@ class SimulatedServos(LeafSystem):
       servo_angles_measured: (6,) rad, the present positions as the servos report them
         (whole ticks).
 
-    Discrete state: the true horn angles (6,), starting at home, stepped every `period` s.
+    Discrete state: the true horn angles (6,), starting at home, and their tick-quantised
+    readings (the output), stepped every `period` s.
     """
 
     def __init__(self, *, geometry: StewartGeometry, config: ServoModelConfig, period: float):
@@ -32,14 +33,14 @@ class SimulatedServos(LeafSystem):
         self._goals = self.DeclareVectorInputPort("servo_angles_commanded", 6)
         home = inverse_kinematics(geometry, *geometry.home_pose).angles
         self._angles = self.DeclareDiscreteState(home)
-        self.DeclareVectorOutputPort("servo_angles_measured", 6, self._calc_measured)
+        self._readings = self.DeclareDiscreteState(quantise_angles(self._config, home, self._sign))
+        self.DeclareStateOutputPort("servo_angles_measured", self._readings)
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
 
     def _update(self, context, discrete_state) -> None:
         angles = context.get_discrete_state(self._angles).get_value()
         new = servo_step(self._config, angles, self._goals.Eval(context), self._period, self._sign)
         discrete_state.get_mutable_vector(self._angles).SetFromVector(new)
-
-    def _calc_measured(self, context, output: BasicVector) -> None:
-        angles = context.get_discrete_state(self._angles).get_value()
-        output.SetFromVector(quantise_angles(self._config, angles, self._sign))
+        discrete_state.get_mutable_vector(self._readings).SetFromVector(
+            quantise_angles(self._config, new, self._sign)
+        )

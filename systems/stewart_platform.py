@@ -1,9 +1,8 @@
 """StewartPlatformIk: desired top-plate pose -> six servo angles, by closed-form IK."""
 
-import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.systems.framework import LeafSystem
 
 from dwellcam.analysis.kinematics import StewartGeometry, inverse_kinematics
 
@@ -15,12 +14,13 @@ class StewartPlatformIk(LeafSystem):
       X_BP_desired: RigidTransform, pose of the top plate P in the base B (m).
     Output ports:
       servo_angles: (6,) rad, DESIGN.md's convention (from the horizontal, positive up).
-      reachable: (1,) 1.0 when the present input is reachable, 0.0 when the output is the
-        held last reachable command instead.
+      reachable: (1,) 1.0 when the latest input was reachable, 0.0 when servo_angles holds
+        the last reachable command instead.
 
-    An unreachable or non-finite request never reaches the servos: the output holds the last
-    reachable command (home at start), which a periodic discrete update stores every `period`
-    seconds. The upstream WorkspaceGuard should make this a rare backstop.
+    Every `period` s a discrete update solves IK for the input; an unreachable or non-finite
+    request never reaches the servos: the last reachable command (home at start) is kept.
+    The outputs are the state (one period of latency, as a real controller's cycle). The
+    upstream WorkspaceGuard should make holding a rare backstop.
     """
 
     def __init__(self, *, geometry: StewartGeometry, period: float):
@@ -30,30 +30,15 @@ class StewartPlatformIk(LeafSystem):
             "X_BP_desired", AbstractValue.Make(RigidTransform())
         )
         home = inverse_kinematics(geometry, *geometry.home_pose).angles
-        self._held = self.DeclareDiscreteState(home)
-        self._servo_angles = self.DeclareVectorOutputPort(
-            "servo_angles", 6, self._calc_servo_angles
-        )
-        self.DeclareVectorOutputPort("reachable", 1, self._calc_reachable)
-        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._store_reachable)
+        self._angles = self.DeclareDiscreteState(home)
+        self._reachable = self.DeclareDiscreteState([1.0])
+        self.DeclareStateOutputPort("servo_angles", self._angles)
+        self.DeclareStateOutputPort("reachable", self._reachable)
+        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._solve)
 
-    def _solve(self, context) -> np.ndarray | None:
+    def _solve(self, context, discrete_state) -> None:
         X = self._X_BP_desired.Eval(context).GetAsMatrix4()
         ik = inverse_kinematics(self._geometry, X[:3, :3], X[:3, 3])
-        return ik.angles if ik.reachable else None
-
-    def _calc_servo_angles(self, context, output: BasicVector) -> None:
-        angles = self._solve(context)
-        if angles is None:
-            angles = context.get_discrete_state(self._held).get_value()
-        output.SetFromVector(angles)
-
-    def _calc_reachable(self, context, output: BasicVector) -> None:
-        output.SetAtIndex(0, 0.0 if self._solve(context) is None else 1.0)
-
-    def _store_reachable(self, context, discrete_state) -> None:
-        # The output is cached: IK runs once per step. It is the reachable solution or the
-        # held command already, so storing it is always right.
-        discrete_state.get_mutable_vector(self._held).SetFromVector(
-            self._servo_angles.Eval(context)
-        )
+        if ik.reachable:
+            discrete_state.get_mutable_vector(self._angles).SetFromVector(ik.angles)
+        discrete_state.get_mutable_vector(self._reachable).SetAtIndex(0, float(ik.reachable))

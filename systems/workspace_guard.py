@@ -1,9 +1,8 @@
 """WorkspaceGuard: keeps every platform command in the certified workspace, under speed limits."""
 
-import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform, RollPitchYaw
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.systems.framework import LeafSystem
 
 from dwellcam.analysis.guard import GuardConfig, WorkspaceGuardLogic
 from dwellcam.analysis.kinematics import StewartGeometry, offsets_from_pose
@@ -20,8 +19,8 @@ class WorkspaceGuard(LeafSystem):
         non-finite), 0.0 when it passed unchanged.
 
     Construction certifies the configured box (`certify_box`) and raises
-    UncertifiedWorkspaceError if it cannot. Discrete state [offsets (6), limited (1)],
-    updated every `period` s; it starts at home.
+    UncertifiedWorkspaceError if it cannot. Discrete state: the safe offsets about home (6)
+    and the limited flag (1), updated every `period` s; it starts at home.
     """
 
     def __init__(self, *, geometry: StewartGeometry, config: GuardConfig, period: float):
@@ -32,11 +31,12 @@ class WorkspaceGuard(LeafSystem):
         self._desired = self.DeclareAbstractInputPort(
             "X_BP_desired", AbstractValue.Make(RigidTransform())
         )
-        self._state = self.DeclareDiscreteState(7)
+        self._offsets = self.DeclareDiscreteState(6)
+        self._limited = self.DeclareDiscreteState(1)
         self.DeclareAbstractOutputPort(
             "X_BP_commanded", lambda: AbstractValue.Make(RigidTransform()), self._calc_commanded
         )
-        self.DeclareVectorOutputPort("limited", 1, self._calc_limited)
+        self.DeclareStateOutputPort("limited", self._limited)
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
 
     @property
@@ -46,19 +46,15 @@ class WorkspaceGuard(LeafSystem):
     def _update(self, context, discrete_state) -> None:
         X = self._desired.Eval(context)
         request = offsets_from_pose(self._geometry, X.rotation().matrix(), X.translation())
-        previous = context.get_discrete_state(self._state).get_value()[:6]
+        previous = context.get_discrete_state(self._offsets).get_value()
         safe, limited = self._logic.step(request, previous, self._period)
-        discrete_state.get_mutable_vector(self._state).SetFromVector(
-            np.concatenate([safe, [float(limited)]])
-        )
+        discrete_state.get_mutable_vector(self._offsets).SetFromVector(safe)
+        discrete_state.get_mutable_vector(self._limited).SetAtIndex(0, float(limited))
 
     def _calc_commanded(self, context, output) -> None:
-        offsets = context.get_discrete_state(self._state).get_value()[:6]
+        offsets = context.get_discrete_state(self._offsets).get_value()
         output.set_value(
             RigidTransform(
                 RollPitchYaw(offsets[3:]), offsets[:3] + [0.0, 0.0, self._geometry.home_height]
             )
         )
-
-    def _calc_limited(self, context, output: BasicVector) -> None:
-        output.SetAtIndex(0, context.get_discrete_state(self._state).get_value()[6])

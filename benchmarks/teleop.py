@@ -1,0 +1,44 @@
+"""`dwellcam bench teleop`: the teleoperation loop's real-time factor, and render times.
+
+- loop: the full master -> clutch -> guard -> IK -> servos (-> FK) Diagram of
+  diagrams/teleop.py at a 1 kHz control rate without rendering, driven by a scripted master
+  that keeps the pedal pressed and moves; the figure is simulated seconds per wall second
+  (a ratio against real time, the baseline every hardware run has to keep).
+"""
+
+import time
+
+import numpy as np
+from pydrake.systems.analysis import Simulator
+
+from dwellcam.analysis.mtm_script import MtmScript
+from dwellcam.diagrams.teleop import Scenario, ScriptedMtm, build_teleop
+
+GOALS = {"loop_realtime_factor_1khz": ">= 10"}
+
+
+def _loop_realtime_factor(*, control_period: float, duration: float) -> float:
+    t = np.linspace(0.0, duration, 51)
+    pose = np.zeros((len(t), 6))
+    pose[:, 0] = 0.04 * np.sin(2 * np.pi * t / duration)
+    pose[:, 1] = 0.03 * np.sin(4 * np.pi * t / duration)
+    pedal = (np.arange(len(t)) % 10) < 8  # re-clutches now and then
+    scenario = Scenario(
+        mtm=ScriptedMtm(script=MtmScript.from_arrays(t, pose, pedal)),
+        control_period=control_period,
+    )
+    simulator = Simulator(build_teleop(scenario).diagram)
+    simulator.Initialize()
+    simulator.AdvanceTo(0.2)  # warm-up
+    start = time.perf_counter()
+    simulator.AdvanceTo(0.2 + duration)
+    return duration / (time.perf_counter() - start)
+
+
+def run(*, duration: float = 5.0) -> dict:
+    return {
+        "loop_realtime_factor_1khz": _loop_realtime_factor(control_period=0.001, duration=duration),
+        "loop_realtime_factor_200hz": _loop_realtime_factor(
+            control_period=0.005, duration=duration
+        ),
+    }

@@ -1,0 +1,13 @@
+# The simulated rig driven from the browser: sliders / arrow keys / gamepad move the virtual
+# master, Space (or gamepad button A) is the camera pedal. Runs until Ctrl-C.
+mtm: !MeshcatMtm
+  key_step: 0.005
+clutch:
+  scale: 0.2
+  enabled: [x, y]
+guard:
+  half_range: [0.012, 0.012, 0.0, 0.0, 0.0, 0.0]
+platform: {}  # the simulated SPRK (the hardware alternatives come as tagged variants)
+control_period: 0.005
+duration: .inf
+realtime_rate: 1.0

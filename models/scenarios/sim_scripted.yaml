@@ -1,0 +1,14 @@
+# The simulated rig driven by a scripted master (models/scenarios/demo_motion.csv):
+# `dwellcam teleop --scenario models/scenarios/sim_scripted.yaml`.
+mtm: !ScriptedMtm
+  script_file: demo_motion.csv
+clutch:
+  scale: 0.2
+  enabled: [x, y]
+guard:
+  half_range: [0.012, 0.012, 0.0, 0.0, 0.0, 0.0]
+  max_speed: 0.05
+platform: {}  # the simulated SPRK (the hardware alternatives come as tagged variants)
+control_period: 0.005
+duration: 8.0
+realtime_rate: 1.0
