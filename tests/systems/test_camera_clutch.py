@@ -8,15 +8,13 @@ from dwellcam.systems.camera_clutch import CameraClutch
 SPRK = StewartGeometry.sprk()
 
 
-def step(system, context, X, pedal, valid=1.0):
-    system.GetInputPort("X_MwM").FixValue(context, X)
-    system.GetInputPort("camera_pedal").FixValue(context, [pedal])
-    system.GetInputPort("valid").FixValue(context, [valid])
-    update = system.EvalUniquePeriodicDiscreteUpdate(context)
-    context.SetDiscreteState(update.get_vector().get_value())
+def test_clutch_system_moves_only_while_engaged(discrete_step):
+    def step(system, context, X, pedal, valid=1.0):
+        system.GetInputPort("X_MwM").FixValue(context, X)
+        system.GetInputPort("camera_pedal").FixValue(context, [pedal])
+        system.GetInputPort("valid").FixValue(context, [valid])
+        discrete_step(system, context)
 
-
-def test_clutch_system_moves_only_while_engaged():
     clutch = CameraClutch(config=ClutchConfig(), geometry=SPRK, period=0.01)
     context = clutch.CreateDefaultContext()
     desired = clutch.GetOutputPort("X_BP_desired")

@@ -7,7 +7,7 @@ from dwellcam.systems.simulated_servos import SimulatedServos
 SPRK = StewartGeometry.sprk()
 
 
-def test_servos_start_home_and_approach_the_goal():
+def test_servos_start_home_and_approach_the_goal(discrete_step):
     config = ServoModelConfig()
     servos = SimulatedServos(geometry=SPRK, config=config, period=0.01)
     context = servos.CreateDefaultContext()
@@ -17,7 +17,5 @@ def test_servos_start_home_and_approach_the_goal():
     goal = home + 0.2
     servos.GetInputPort("servo_angles_commanded").FixValue(context, goal)
     for _ in range(200):  # 2 s = 10 time constants
-        context.SetDiscreteState(
-            servos.EvalUniquePeriodicDiscreteUpdate(context).get_vector().get_value()
-        )
+        discrete_step(servos, context)
     np.testing.assert_allclose(measured.Eval(context), goal, atol=config.tick_size)

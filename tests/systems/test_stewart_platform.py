@@ -14,41 +14,31 @@ def pose(x=0.0, y=0.0, yaw=0.0):
     return RigidTransform(RollPitchYaw(0, 0, yaw), [x, y, SPRK.home_height])
 
 
-def test_ik_system_outputs_ik_and_holds_unreachable_requests():
+def test_ik_system_solves_each_step_and_holds_unreachable_requests(discrete_step):
     system = StewartPlatformIk(geometry=SPRK, period=0.01)
     context = system.CreateDefaultContext()
     port = system.GetInputPort("X_BP_desired")
     angles = system.GetOutputPort("servo_angles")
     reachable = system.GetOutputPort("reachable")
+    home = inverse_kinematics(SPRK, *SPRK.home_pose).angles
+    np.testing.assert_allclose(angles.Eval(context), home)  # starts at home
 
     target = pose(0.005, -0.003, 0.05)
     port.FixValue(context, target)
+    discrete_step(system, context)
     expected = inverse_kinematics(SPRK, target.rotation().matrix(), target.translation()).angles
     np.testing.assert_allclose(angles.Eval(context), expected)
     assert reachable.Eval(context)[0] == 1.0
 
-    # Store it, then ask for something out of reach: the stored command is held.
-    state = system.EvalUniquePeriodicDiscreteUpdate(context)
-    context.SetDiscreteState(state.get_vector().get_value())
-    port.FixValue(context, pose(0.05))
-    np.testing.assert_allclose(angles.Eval(context), expected)
-    assert reachable.Eval(context)[0] == 0.0
-    nan = RigidTransform(pose(0.0))
-    nan.set_translation([np.nan, 0, 0])
-    port.FixValue(context, nan)
-    np.testing.assert_allclose(angles.Eval(context), expected)
-    assert np.isfinite(angles.Eval(context)).all()
+    # Out of reach, then non-finite: the last reachable command is held and flagged.
+    for bad in (pose(0.05), RigidTransform([np.nan, 0, SPRK.home_height])):
+        port.FixValue(context, bad)
+        discrete_step(system, context)
+        np.testing.assert_allclose(angles.Eval(context), expected)
+        assert reachable.Eval(context)[0] == 0.0
 
 
-def test_ik_system_starts_at_home():
-    system = StewartPlatformIk(geometry=SPRK, period=0.01)
-    context = system.CreateDefaultContext()
-    system.GetInputPort("X_BP_desired").FixValue(context, pose(1.0))
-    home = inverse_kinematics(SPRK, *SPRK.home_pose).angles
-    np.testing.assert_allclose(system.GetOutputPort("servo_angles").Eval(context), home)
-
-
-def test_fk_system_inverts_the_ik_system():
+def test_fk_system_inverts_the_ik_system(discrete_step):
     builder = DiagramBuilder()
     ik = builder.AddSystem(StewartPlatformIk(geometry=SPRK, period=0.01))
     fk = builder.AddSystem(StewartForwardKinematics(geometry=SPRK, period=0.01))
@@ -60,6 +50,7 @@ def test_fk_system_inverts_the_ik_system():
     context = diagram.CreateDefaultContext()
     target = pose(-0.008, 0.006, -0.1)
     diagram.GetInputPort("X_BP_desired").FixValue(context, target)
+    discrete_step(ik, ik.GetMyContextFromRoot(context))
     X = diagram.GetOutputPort("X_BP").Eval(context)
     assert X.IsNearlyEqualTo(target, 1e-9)
     assert diagram.GetOutputPort("fk_ok").Eval(context)[0] == 1.0
