@@ -1,0 +1,331 @@
+"""Builders for the digital twin's scene: the SPRK with the phantom, and the stereo endoscope.
+
+Wiring only; the pieces live in models/ (SDFormat, phantom), systems/ (SprkScenePositions) and
+analysis/ (scene, meshes, camera model).
+
+- `add_sprk_and_phantom`: a kinematic MultibodyPlant of the SPRK and the phantom, registered
+  with SceneGraph and posed by MultibodyPositionToGeometryPose from SprkScenePositions, whose
+  inputs (`servo_angles`, `X_BP`) the caller connects. The plant is not a system of the
+  Diagram: nothing is simulated, it only supplies kinematics.
+- `add_stereo_endoscope`: one RenderEngineVtk (EGL) with the endoscope light, two RgbdSensors
+  fixed in the world at the left and right lenses.
+- `build_scene_preview`: both together in a Diagram with exported ports, for tests, benchmarks
+  and example images.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+from pydrake.geometry import (
+    ClippingRange,
+    ColorRenderCamera,
+    DepthRange,
+    DepthRenderCamera,
+    LightParameter,
+    MakeRenderEngineVtk,
+    RenderCameraCore,
+    RenderEngineVtkParams,
+    SceneGraph,
+)
+from pydrake.math import RigidTransform
+from pydrake.multibody.parsing import Parser
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.multibody.tree import ModelInstanceIndex
+from pydrake.systems.framework import Diagram, DiagramBuilder, InputPort, OutputPort
+from pydrake.systems.rendering import MultibodyPositionToGeometryPose
+from pydrake.systems.sensors import CameraInfo, RgbdSensor
+
+from dwellcam.analysis.camera_model import EndoscopeCamera
+from dwellcam.analysis.kinematics import StewartGeometry, inverse_kinematics
+from dwellcam.analysis.scene import Lighting, PhantomScene
+from dwellcam.models.phantom import PhantomHandles, add_phantom
+from dwellcam.models.sprk import sprk_sdf
+from dwellcam.systems.sprk_scene_positions import SprkScenePositions
+
+EYES = ("left", "right")
+
+
+@dataclasses.dataclass
+class RendererConfig:
+    """RenderEngineVtk settings (the lights come from `Lighting`)."""
+
+    name: str = "vtk"
+    """SceneGraph renderer name; both eyes share it."""
+    backend: str = "EGL"
+    """VTK OpenGL backend: "EGL" (headless) or "GLX"."""
+    exposure: float | None = None
+    """VTK tone-mapping exposure (None: no tone mapping)."""
+    clear_color: list[float] = dataclasses.field(default_factory=lambda: [0.0, 0.0, 0.0])
+    """RGB 0..1 background (nothing but the slab is in view)."""
+
+    def validate(self) -> RendererConfig:
+        if self.backend not in ("EGL", "GLX", ""):
+            raise ValueError(
+                f"renderer field 'backend' must be 'EGL' or 'GLX', got {self.backend!r}"
+            )
+        if self.exposure is not None and not self.exposure > 0:
+            raise ValueError(f"renderer field 'exposure' must be None or > 0, got {self.exposure}")
+        if len(self.clear_color) != 3 or not all(0 <= c <= 1 for c in self.clear_color):
+            raise ValueError(
+                f"renderer field 'clear_color' must be RGB 0..1, got {self.clear_color}"
+            )
+        return self
+
+
+def render_engine_params(lighting: Lighting, config: RendererConfig) -> RenderEngineVtkParams:
+    """The VTK parameters: the endoscope's point light in the camera frame (it moves with
+    whichever eye renders) and the optional world-fixed fill light."""
+    lighting.validate()
+    config.validate()
+    lights = [
+        LightParameter(
+            type="point",
+            frame="camera",
+            position=np.asarray(lighting.position_C, dtype=float),
+            intensity=lighting.intensity,
+        )
+    ]
+    if lighting.fill_intensity > 0:
+        lights.append(
+            LightParameter(
+                type="directional",
+                frame="world",
+                direction=np.asarray(lighting.fill_direction_W, dtype=float),
+                intensity=lighting.fill_intensity,
+            )
+        )
+    return RenderEngineVtkParams(
+        backend=config.backend,
+        lights=lights,
+        exposure=config.exposure,
+        default_clear_color=np.asarray(config.clear_color, dtype=float),
+    )
+
+
+# ----------------------------------------------------------------------- SPRK and phantom
+
+
+@dataclasses.dataclass
+class SprkSceneHandles:
+    plant: MultibodyPlant
+    """The kinematic plant (finalized, registered with scene_graph, not in the Diagram)."""
+    scene_graph: SceneGraph
+    sprk_instance: ModelInstanceIndex
+    phantom: PhantomHandles
+    scene_positions: SprkScenePositions
+    to_pose: MultibodyPositionToGeometryPose
+    servo_angles_input: InputPort
+    """SprkScenePositions' `servo_angles` (6, rad): connect the measured servo angles."""
+    X_BP_input: InputPort
+    """SprkScenePositions' `X_BP` (abstract RigidTransform): connect the measured pose."""
+    plant_positions_output: OutputPort
+    """SprkScenePositions' `plant_positions` (already connected to to_pose)."""
+
+    @property
+    def labels(self) -> dict[str, int]:
+        """Foreign-body name -> render label."""
+        return self.phantom.labels
+
+
+def add_sprk_and_phantom(
+    builder: DiagramBuilder,
+    *,
+    geometry: StewartGeometry,
+    scene: PhantomScene,
+    scene_graph: SceneGraph | None = None,
+    cache_dir: str | Path | None = None,
+) -> SprkSceneHandles:
+    """Adds the SPRK drawing with the phantom on its top plate (and a SceneGraph if none is
+    given); the caller connects `servo_angles_input` and `X_BP_input`."""
+    if scene_graph is None:
+        scene_graph = builder.AddNamedSystem("scene_graph", SceneGraph())
+    plant = MultibodyPlant(time_step=0.0)
+    plant.RegisterAsSourceForSceneGraph(scene_graph)
+    parser = Parser(plant)
+    (sprk_instance,) = parser.AddModelsFromString(
+        sprk_sdf(geometry, top_plate_thickness=scene.top_plate_thickness), "sdf"
+    )
+    phantom = add_phantom(
+        plant,
+        scene,
+        parent_frame=plant.GetFrameByName("top_plate", sprk_instance),
+        cache_dir=cache_dir,
+    )
+    plant.Finalize()
+    positions = builder.AddNamedSystem(
+        "sprk_scene_positions",
+        SprkScenePositions(plant=plant, geometry=geometry, model_instance=sprk_instance),
+    )
+    to_pose = builder.AddNamedSystem(
+        "sprk_to_geometry_pose", MultibodyPositionToGeometryPose(plant)
+    )
+    builder.Connect(positions.get_output_port(), to_pose.get_input_port())
+    builder.Connect(
+        to_pose.get_output_port(), scene_graph.get_source_pose_port(plant.get_source_id())
+    )
+    return SprkSceneHandles(
+        plant=plant,
+        scene_graph=scene_graph,
+        sprk_instance=sprk_instance,
+        phantom=phantom,
+        scene_positions=positions,
+        to_pose=to_pose,
+        servo_angles_input=positions.GetInputPort("servo_angles"),
+        X_BP_input=positions.GetInputPort("X_BP"),
+        plant_positions_output=positions.GetOutputPort("plant_positions"),
+    )
+
+
+# ------------------------------------------------------------------------ stereo endoscope
+
+
+@dataclasses.dataclass
+class StereoEndoscopeHandles:
+    camera: EndoscopeCamera
+    sensors: dict[str, RgbdSensor]
+    """"left" / "right" -> RgbdSensor."""
+    X_WC: dict[str, np.ndarray]
+    """Eye -> (4, 4) pose of its optical frame C in W."""
+    renderer_name: str
+
+    def color_output(self, eye: str) -> OutputPort:
+        """ImageRgba8U, (H, W, 4)."""
+        return self.sensors[eye].color_image_output_port()
+
+    def label_output(self, eye: str) -> OutputPort:
+        """ImageLabel16I, (H, W, 1): render labels (PhantomHandles.labels)."""
+        return self.sensors[eye].label_image_output_port()
+
+    def depth_output(self, eye: str) -> OutputPort:
+        """ImageDepth32F, (H, W, 1), m along C's z."""
+        return self.sensors[eye].depth_image_32F_output_port()
+
+
+def right_eye_pose(camera: EndoscopeCamera, X_WC_left: np.ndarray) -> np.ndarray:
+    """(4, 4): the right lens, `baseline` along the left lens's x axis, axes parallel."""
+    X = np.array(X_WC_left, dtype=float)
+    X[:3, 3] = X[:3, 3] + camera.baseline * X[:3, 0]
+    return X
+
+
+def add_stereo_endoscope(
+    builder: DiagramBuilder,
+    scene_graph: SceneGraph,
+    *,
+    camera: EndoscopeCamera,
+    X_WC_left: np.ndarray,
+    lighting: Lighting,
+    renderer: RendererConfig | None = None,
+    eyes: tuple[str, ...] = EYES,
+) -> StereoEndoscopeHandles:
+    """Adds the renderer (unless scene_graph has one of that name) and an RgbdSensor per eye,
+    fixed in the world: left at X_WC_left, right `camera.baseline` along its x axis. Images
+    are rendered only when a port is evaluated: leave depth and label unconnected when they
+    are not needed."""
+    camera.validate()
+    renderer = (renderer or RendererConfig()).validate()
+    if not scene_graph.HasRenderer(renderer.name):
+        scene_graph.AddRenderer(
+            renderer.name, MakeRenderEngineVtk(render_engine_params(lighting, renderer))
+        )
+    info = CameraInfo(
+        width=camera.width_px,
+        height=camera.height_px,
+        focal_x=camera.fx,
+        focal_y=camera.fy,
+        center_x=camera.cx,
+        center_y=camera.cy,
+    )
+    core = RenderCameraCore(
+        renderer.name, info, ClippingRange(camera.near, camera.far), RigidTransform()
+    )
+    poses = {"left": np.asarray(X_WC_left, dtype=float)}
+    poses["right"] = right_eye_pose(camera, poses["left"])
+    sensors, X_WC = {}, {}
+    for eye in eyes:
+        if eye not in EYES:
+            raise ValueError(f"eyes must be among {EYES}, got {eye!r}")
+        sensor = builder.AddNamedSystem(
+            f"endoscope_{eye}",
+            RgbdSensor(
+                parent_id=scene_graph.world_frame_id(),
+                X_PB=RigidTransform(poses[eye]),
+                color_camera=ColorRenderCamera(core, False),
+                depth_camera=DepthRenderCamera(core, DepthRange(camera.near, camera.far)),
+            ),
+        )
+        builder.Connect(scene_graph.get_query_output_port(), sensor.query_object_input_port())
+        sensors[eye], X_WC[eye] = sensor, poses[eye]
+    return StereoEndoscopeHandles(
+        camera=camera, sensors=sensors, X_WC=X_WC, renderer_name=renderer.name
+    )
+
+
+# ---------------------------------------------------------------------------------- preview
+
+
+@dataclasses.dataclass
+class ScenePreview:
+    """A Diagram of the SPRK, phantom and endoscope with exported ports: inputs
+    `servo_angles`, `X_BP`; outputs `<eye>_color`, `<eye>_label`, `<eye>_depth`."""
+
+    diagram: Diagram
+    sprk: SprkSceneHandles
+    endoscope: StereoEndoscopeHandles
+    scene: PhantomScene
+    geometry: StewartGeometry
+
+    def fix_platform_pose(
+        self, context, X_BP: np.ndarray | None = None, angles: np.ndarray | None = None
+    ) -> np.ndarray:
+        """Fixes the inputs for the top plate at X_BP (4, 4; default home) with the servo
+        angles from inverse kinematics unless given; returns the angles (rad)."""
+        if X_BP is None:
+            R, p = self.geometry.home_pose
+            X_BP = np.eye(4)
+            X_BP[:3, :3], X_BP[:3, 3] = R, p
+        X_BP = np.asarray(X_BP, dtype=float)
+        if angles is None:
+            ik = inverse_kinematics(self.geometry, X_BP[:3, :3], X_BP[:3, 3])
+            if not ik.reachable:
+                raise ValueError(f"X_BP is not reachable: {', '.join(ik.reasons())}")
+            angles = ik.angles
+        self.diagram.GetInputPort("servo_angles").FixValue(context, np.asarray(angles))
+        self.diagram.GetInputPort("X_BP").FixValue(context, RigidTransform(X_BP))
+        return np.asarray(angles)
+
+
+def build_scene_preview(
+    *,
+    scene: PhantomScene,
+    camera: EndoscopeCamera,
+    geometry: StewartGeometry | None = None,
+    renderer: RendererConfig | None = None,
+    eyes: tuple[str, ...] = EYES,
+    cache_dir: str | Path | None = None,
+) -> ScenePreview:
+    """Builds the preview Diagram; the camera looks at the phantom plane seen at home."""
+    geometry = geometry or StewartGeometry.sprk()
+    builder = DiagramBuilder()
+    sprk = add_sprk_and_phantom(builder, geometry=geometry, scene=scene, cache_dir=cache_dir)
+    endoscope = add_stereo_endoscope(
+        builder,
+        sprk.scene_graph,
+        camera=camera,
+        X_WC_left=camera.X_WC(scene.plane_height_W_at_home(geometry)),
+        lighting=scene.lighting,
+        renderer=renderer,
+        eyes=eyes,
+    )
+    builder.ExportInput(sprk.servo_angles_input, "servo_angles")
+    builder.ExportInput(sprk.X_BP_input, "X_BP")
+    for eye in eyes:
+        builder.ExportOutput(endoscope.color_output(eye), f"{eye}_color")
+        builder.ExportOutput(endoscope.label_output(eye), f"{eye}_label")
+        builder.ExportOutput(endoscope.depth_output(eye), f"{eye}_depth")
+    return ScenePreview(
+        diagram=builder.Build(), sprk=sprk, endoscope=endoscope, scene=scene, geometry=geometry
+    )

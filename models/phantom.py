@@ -1,0 +1,95 @@
+"""Adds a `PhantomScene` (silicone slab and foreign bodies) to a MultibodyPlant.
+
+The slab is a body welded to the given parent frame (the SPRK top plate P) with its frame S at
+the middle of its top face (z = plane_height_P in P); each foreign body is a body welded to the
+slab at its frame F (analysis/scene.X_PF). Their geometry is glTF (analysis/body_meshes.py)
+registered as `GeometryInstance(X, Mesh(path), name)` with
+
+- perception properties carrying only ("label", "id"), so the renderer uses the file's PBR
+  material (the specular highlights need it; DESIGN.md, "Camera model"), and
+- empty illustration properties, so Meshcat also shows the file's own material.
+
+Each foreign body gets its own render label (`PhantomHandles.labels`), the slab `SLAB_LABEL`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+from pydrake.geometry import (
+    GeometryInstance,
+    IllustrationProperties,
+    Mesh,
+    PerceptionProperties,
+    RenderLabel,
+)
+from pydrake.math import RigidTransform
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.multibody.tree import Frame, ModelInstanceIndex, RigidBody, SpatialInertia
+
+from dwellcam.analysis.body_meshes import body_gltf, slab_gltf
+from dwellcam.analysis.scene import X_PF, PhantomScene
+
+SLAB_LABEL = 1
+"""Render label of the slab."""
+FIRST_BODY_LABEL = 10
+"""Foreign body i (in scene order) gets render label FIRST_BODY_LABEL + i."""
+
+
+@dataclasses.dataclass
+class PhantomHandles:
+    model_instance: ModelInstanceIndex
+    slab: RigidBody
+    bodies: dict[str, RigidBody]
+    """Foreign-body name -> its welded body."""
+    labels: dict[str, int]
+    """Foreign-body name -> render label (the label image's value where the body is seen)."""
+    meshes: dict[str, Path]
+    """Name ("slab" or a body's) -> glTF file."""
+
+
+def _visual(path: Path, name: str, label: int) -> GeometryInstance:
+    instance = GeometryInstance(RigidTransform(), Mesh(str(path)), name)
+    perception = PerceptionProperties()
+    perception.AddProperty("label", "id", RenderLabel(label))
+    instance.set_perception_properties(perception)
+    instance.set_illustration_properties(IllustrationProperties())
+    return instance
+
+
+def add_phantom(
+    plant: MultibodyPlant,
+    scene: PhantomScene,
+    *,
+    parent_frame: Frame,
+    cache_dir: str | Path | None = None,
+    model_name: str = "phantom",
+) -> PhantomHandles:
+    """Adds the slab and bodies of `scene` (validated here) welded to `parent_frame` (P)."""
+    scene.validate()
+    if plant.is_finalized():
+        raise ValueError("add_phantom needs a plant that is not finalized yet")
+    if len(scene.bodies) + FIRST_BODY_LABEL >= RenderLabel.kMaxUnreserved:
+        raise ValueError(f"too many foreign bodies for render labels: {len(scene.bodies)}")
+    instance = plant.AddModelInstance(model_name)
+    inertia = SpatialInertia.SolidBoxWithMass(0.01, 0.01, 0.01, 0.01)  # never simulated
+    slab = plant.AddRigidBody("slab", instance, inertia)
+    X_PS = np.eye(4)
+    X_PS[2, 3] = scene.plane_height_P
+    plant.WeldFrames(parent_frame, slab.body_frame(), RigidTransform(X_PS))
+    slab_path = slab_gltf(scene.slab, cache_dir=cache_dir)
+    plant.RegisterVisualGeometry(slab, _visual(slab_path, "slab", SLAB_LABEL))
+    bodies, labels, meshes = {}, {}, {"slab": slab_path}
+    for i, body in enumerate(scene.bodies):
+        rigid = plant.AddRigidBody(body.name, instance, inertia)
+        X_SF = X_PF(body, 0.0)  # the slab frame is on the phantom plane
+        plant.WeldFrames(slab.body_frame(), rigid.body_frame(), RigidTransform(X_SF))
+        path = body_gltf(body, cache_dir=cache_dir)
+        label = FIRST_BODY_LABEL + i
+        plant.RegisterVisualGeometry(rigid, _visual(path, body.name, label))
+        bodies[body.name], labels[body.name], meshes[body.name] = rigid, label, path
+    return PhantomHandles(
+        model_instance=instance, slab=slab, bodies=bodies, labels=labels, meshes=meshes
+    )
