@@ -38,7 +38,7 @@ from dwellcam.analysis.scene import (
     top_height,
 )
 
-MESH_VERSION = 1
+MESH_VERSION = 3
 """Bumped whenever the generated geometry changes, so stale cache files are not reused."""
 
 _DRAKE_TO_GLTF = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])
@@ -149,8 +149,8 @@ def body_mesh(body: ForeignBody, *, segments: int = 96, rings: int = 24) -> Mesh
     if body.shape == "rectangle":
         hx, hy = body.half_extents
         step = min(hx, hy) / rings
-        nx = max(math.ceil(2 * hx / step), 2) + 1
-        ny = max(math.ceil(2 * hy / step), 2) + 1
+        nx = 2 * max(math.ceil(hx / step), 1) + 1  # odd: a vertex on the middle lines
+        ny = 2 * max(math.ceil(hy / step), 1) + 1
         xs, ys = np.linspace(-hx, hx, nx), np.linspace(-hy, hy, ny)
         yy, xx = np.meshgrid(ys, xs, indexing="ij")
         x, y = xx.ravel(), yy.ravel()

@@ -15,8 +15,6 @@ the curvature is what lets a lens-mounted light make the specular highlights of 
 failure mode (DESIGN.md, "Camera model"): a dome gives a spot, a cylindrical bend a streak.
 """
 
-from __future__ import annotations
-
 import dataclasses
 import math
 from pathlib import Path
@@ -105,7 +103,7 @@ class NoiseTexture:
     """Texture side, pixels (over the whole slab)."""
     seed: int = 0
 
-    def validate(self, source: str = "NoiseTexture") -> NoiseTexture:
+    def validate(self, source: str = "NoiseTexture") -> "NoiseTexture":
         self.amplitude = _in_range(source, "amplitude", self.amplitude, 0.0, 1.0)
         self.feature_size = _positive(source, "feature_size", self.feature_size)
         if not (isinstance(self.resolution_px, int) and 16 <= self.resolution_px <= 8192):
@@ -130,7 +128,7 @@ class Slab:
     texture: NoiseTexture | None = dataclasses.field(default_factory=NoiseTexture)
     """Brightness noise on the top face; None: uniform colour."""
 
-    def validate(self, source: str = "Slab") -> Slab:
+    def validate(self, source: str = "Slab") -> "Slab":
         self.size = _vector(source, "size", self.size, 2)
         if min(self.size) <= 0:
             _fail(source, "size", "two lengths > 0 (m)", self.size)
@@ -190,13 +188,15 @@ class ForeignBody:
         """m: top of the body above the phantom plane."""
         return self.thickness + (0.0 if self.top == "flat" else self.dome_height)
 
-    def validate(self, source: str = "ForeignBody") -> ForeignBody:
+    def validate(self, source: str = "ForeignBody") -> "ForeignBody":
         if not isinstance(self.name, str):
             _fail(source, "name", "a string", self.name)
         if self.shape not in SHAPES:
             _fail(source, "shape", f"one of {list(SHAPES)}", self.shape)
         count = 1 if self.shape == "disc" else 2
         what = "[diameter]" if self.shape == "disc" else "[length, width]"
+        if np.ndim(self.size) != 1 or len(self.size) != count:
+            _fail(source, "size", f"{what} (m) for a {self.shape}", self.size)
         self.size = _vector(source, "size", self.size, count)
         if min(self.size) <= 0:
             _fail(source, "size", f"{what}, lengths > 0 (m), for a {self.shape}", self.size)
@@ -238,7 +238,7 @@ class Lighting:
     direction_jitter: float = 0.0
     """rad: `jittered` tilts the fill light's direction by up to this much."""
 
-    def validate(self, source: str = "Lighting") -> Lighting:
+    def validate(self, source: str = "Lighting") -> "Lighting":
         self.intensity = _in_range(source, "intensity", self.intensity, 0.0, 1e3)
         self.position_C = _vector(source, "position_C", self.position_C, 3)
         self.position_jitter = _in_range(source, "position_jitter", self.position_jitter, 0, 0.1)
@@ -251,7 +251,7 @@ class Lighting:
         )
         return self
 
-    def jittered(self, rng: np.random.Generator) -> Lighting:
+    def jittered(self, rng: np.random.Generator) -> "Lighting":
         """A copy with the light moved (uniformly in a disc of radius position_jitter in C's
         x-y plane) and the fill direction tilted (uniformly up to direction_jitter)."""
         radius = self.position_jitter * math.sqrt(rng.uniform())
@@ -298,13 +298,13 @@ class PhantomScene:
         geometry = geometry or StewartGeometry.sprk()
         return geometry.home_height + self.plane_height_P
 
-    def body(self, name: str) -> ForeignBody:
+    def body(self, name: str) -> "ForeignBody":
         for body in self.bodies:
             if body.name == name:
                 return body
         raise KeyError(f"no foreign body named {name!r}; have {[b.name for b in self.bodies]}")
 
-    def validate(self, source: str = "PhantomScene") -> PhantomScene:
+    def validate(self, source: str = "PhantomScene") -> "PhantomScene":
         """Checks every field in place; names unnamed bodies body_<index>; refuses bodies
         that overlap (closer than min_gap) or leave the slab."""
         self.slab.validate(f"{source}.slab")
@@ -345,7 +345,7 @@ class PhantomScene:
         return self
 
     @staticmethod
-    def load(path: str | Path) -> PhantomScene:
+    def load(path: str | Path) -> "PhantomScene":
         from pydrake.common.yaml import yaml_load_typed
 
         path = Path(path)
@@ -356,7 +356,7 @@ class PhantomScene:
         return scene.validate(source=str(path))
 
     @staticmethod
-    def loads(text: str, *, source: str = "PhantomScene") -> PhantomScene:
+    def loads(text: str, *, source: str = "PhantomScene") -> "PhantomScene":
         from pydrake.common.yaml import yaml_load_typed
 
         try:
@@ -456,7 +456,7 @@ def top_gradient(body: ForeignBody, x_F: np.ndarray, y_F: np.ndarray) -> np.ndar
     if body.top == "flat" or h == 0:
         dx, dy = zero, zero
     elif body.top == "dome" and body.shape == "disc":
-        inside = (u * u + v * v) < 1
+        inside = (u * u + v * v) <= 1 + 1e-9  # the rim itself keeps its slope
         dx = np.where(inside, -2 * h * u / hx, 0.0) + zero
         dy = np.where(inside, -2 * h * v / hy, 0.0) + zero
     elif body.top == "dome":

@@ -28,6 +28,7 @@ from pydrake.geometry import (
     MakeRenderEngineVtk,
     RenderCameraCore,
     RenderEngineVtkParams,
+    Role,
     SceneGraph,
 )
 from pydrake.math import RigidTransform
@@ -137,9 +138,15 @@ def add_sprk_and_phantom(
     scene: PhantomScene,
     scene_graph: SceneGraph | None = None,
     cache_dir: str | Path | None = None,
+    sprk_perception: bool = False,
 ) -> SprkSceneHandles:
     """Adds the SPRK drawing with the phantom on its top plate (and a SceneGraph if none is
-    given); the caller connects `servo_angles_input` and `X_BP_input`."""
+    given); the caller connects `servo_angles_input` and `X_BP_input`.
+
+    The SPRK's own parts are under the slab, out of the endoscope's view, so by default
+    (sprk_perception=False) they are drawn for Meshcat only (illustration role): every
+    rendered object costs VTK time per frame even when it is off screen (measured: about
+    3 ms per object per 1080p colour frame with PBR materials in the scene)."""
     if scene_graph is None:
         scene_graph = builder.AddNamedSystem("scene_graph", SceneGraph())
     plant = MultibodyPlant(time_step=0.0)
@@ -155,6 +162,11 @@ def add_sprk_and_phantom(
         cache_dir=cache_dir,
     )
     plant.Finalize()
+    if not sprk_perception:
+        for body_index in plant.GetBodyIndices(sprk_instance):
+            frame_id = plant.GetBodyFrameIdIfExists(body_index)
+            if frame_id is not None:
+                scene_graph.RemoveRole(plant.get_source_id(), frame_id, Role.kPerception)
     positions = builder.AddNamedSystem(
         "sprk_scene_positions",
         SprkScenePositions(plant=plant, geometry=geometry, model_instance=sprk_instance),

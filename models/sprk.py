@@ -45,7 +45,7 @@ def _pose(X: np.ndarray) -> str:
     else:  # gimbal lock: put everything in yaw
         roll = 0.0
         yaw = math.atan2(-R[0, 1], R[1, 1])
-    values = [*X[:3, 3], roll, pitch, yaw]
+    values = [v + 0.0 for v in (*X[:3, 3], roll, pitch, yaw)]  # + 0.0: no "-0"
     return " ".join(f"{v:.9g}" for v in values)
 
 

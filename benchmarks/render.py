@@ -1,0 +1,127 @@
+"""Render speed of the digital twin's stereo endoscope (RenderEngineVtk over EGL).
+
+`run()` builds the scene preview Diagram (SPRK, phantom, both eyes) and times steady-state
+renders: every frame moves the platform (a small pan), so SceneGraph's poses change and both
+eyes really re-render; the first render of each Diagram (VTK/EGL start-up, mesh upload) is
+warm-up and excluded. Figures are seconds per stereo frame (median) and ratios against the
+baseline measured in the same run: one colour image of one eye at full size.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+
+import numpy as np
+
+from dwellcam.analysis.camera_model import EndoscopeCamera
+from dwellcam.analysis.kinematics import StewartGeometry, pose_from_offsets
+from dwellcam.analysis.scene import ForeignBody, PhantomScene
+from dwellcam.diagrams.scene import RendererConfig, build_scene_preview
+
+
+def _scene() -> PhantomScene:
+    """A paper-like scene: three discs and two rectangles, glossy, in view at home."""
+    return PhantomScene(
+        bodies=[
+            ForeignBody(shape="disc", size=[0.005], color="blue", position=[-0.004, 0.002]),
+            ForeignBody(shape="disc", size=[0.005], color="yellow", position=[0.005, 0.003]),
+            ForeignBody(shape="disc", size=[0.005], color="yellow", position=[0.001, -0.004]),
+            ForeignBody(
+                shape="rectangle",
+                size=[0.007, 0.003],
+                color="orange",
+                position=[-0.008, -0.004],
+                top="cylinder",
+                cylinder_axis="width",
+            ),
+            ForeignBody(
+                shape="rectangle", size=[0.007, 0.003], color="blue", position=[0.009, -0.002]
+            ),
+        ]
+    ).validate()
+
+
+def _time_frames(
+    preview, ports: list[str], frames: int, warmup: int = 2
+) -> tuple[float, list[float]]:
+    """(median s per frame, all times) evaluating `ports` after a small platform move."""
+    geometry = preview.geometry
+    context = preview.diagram.CreateDefaultContext()
+    outputs = [preview.diagram.GetOutputPort(name) for name in ports]
+    times = []
+    for i in range(warmup + frames):
+        offset = 0.0005 * np.array([np.cos(i), np.sin(i), 0.0, 0.0, 0.0, 0.0])
+        R, p = pose_from_offsets(geometry, offset)
+        X = np.eye(4)
+        X[:3, :3], X[:3, 3] = R, p
+        preview.fix_platform_pose(context, X)
+        start = time.perf_counter()
+        for port in outputs:
+            port.Eval(context)
+        if i >= warmup:
+            times.append(time.perf_counter() - start)
+    return float(np.median(times)), times
+
+
+def run(
+    *,
+    frames: int = 8,
+    full_size: tuple[int, int] = (1920, 1080),
+    small_size: tuple[int, int] = (384, 216),
+    cache_dir: str | None = None,
+) -> dict:
+    """Times stereo rendering; returns a dict of figures (s, frames/s and ratios)."""
+    geometry = StewartGeometry.sprk()
+    scene = _scene()
+    full = EndoscopeCamera().with_size(*full_size)
+    small = EndoscopeCamera().with_size(*small_size)
+    results: dict[str, float] = {}
+
+    def measure(key: str, camera, ports, eyes=("left", "right"), renderer=None):
+        t0 = time.perf_counter()
+        preview = build_scene_preview(
+            scene=scene,
+            camera=camera,
+            geometry=geometry,
+            eyes=eyes,
+            renderer=renderer,
+            cache_dir=cache_dir,
+        )
+        results[f"{key}_build_s"] = time.perf_counter() - t0
+        # Warm-up cost: the first render of a fresh Diagram.
+        context = preview.diagram.CreateDefaultContext()
+        preview.fix_platform_pose(context)
+        t0 = time.perf_counter()
+        preview.diagram.GetOutputPort(ports[0]).Eval(context)
+        results[f"{key}_first_render_s"] = time.perf_counter() - t0
+        median, _ = _time_frames(preview, ports, frames)
+        results[f"{key}_s"] = median
+        return median
+
+    baseline = measure("mono_color_full", full, ["left_color"], eyes=("left",))
+    stereo = measure("stereo_color_full", full, ["left_color", "right_color"])
+    measure(
+        "stereo_color_label_full", full, ["left_color", "right_color", "left_label", "right_label"]
+    )
+    measure(
+        "stereo_color_label_depth_full",
+        full,
+        ["left_color", "right_color", "left_label", "right_label", "left_depth", "right_depth"],
+    )
+    measure("stereo_color_small", small, ["left_color", "right_color"])
+    measure(
+        "stereo_color_label_small",
+        small,
+        ["left_color", "right_color", "left_label", "right_label"],
+    )
+    results["stereo_full_fps"] = 1.0 / stereo
+    results["stereo_small_fps"] = 1.0 / results["stereo_color_small_s"]
+    for key in list(results):
+        if key.endswith("_s") and not key.endswith(("build_s", "render_s")):
+            results[key[:-2] + "_ratio_to_mono_full"] = results[key] / baseline
+    results["full_size"] = list(full_size)
+    results["small_size"] = list(small_size)
+    results["frames"] = frames
+    results["renderer"] = dataclasses.asdict(RendererConfig())
+    return results
