@@ -34,6 +34,9 @@ TOPS = ("flat", "dome", "cylinder")
 CYLINDER_AXES = ("length", "width")
 """Axis a cylindrical bend runs along (the streak's direction): F's x ("length") or y."""
 
+RESERVED_NAMES = ("slab",)
+"""Names foreign bodies cannot take (the digital twin's other phantom parts)."""
+
 NOMINAL_LIGHT_INTENSITY = 4.0
 """The endoscope light intensity the colour tables are calibrated for (`Lighting`)."""
 
@@ -319,8 +322,8 @@ class PhantomScene:
             body.validate(where)
             if not body.name:
                 body.name = f"body_{i}"
-            if body.name in names:
-                _fail(where, "name", "unique within the scene", body.name)
+            if body.name in names or body.name in RESERVED_NAMES:
+                _fail(where, "name", f"unique within the scene and not {RESERVED_NAMES}", body.name)
             names.add(body.name)
         half = np.asarray(self.slab.size) / 2 - self.min_gap
         footprints = [body_footprint(body) for body in self.bodies]

@@ -3,13 +3,17 @@
 `run()` builds the scene preview Diagram (SPRK, phantom, both eyes) and times steady-state
 renders: every frame moves the platform (a small pan), so SceneGraph's poses change and both
 eyes really re-render; the first render of each Diagram (VTK/EGL start-up, mesh upload) is
-warm-up and excluded. Figures are seconds per stereo frame (median) and ratios against the
-baseline measured in the same run: one colour image of one eye at full size.
+warm-up and excluded. Figures are seconds per frame (median and min wall time, median CPU time
+of all threads) and ratios against the baseline measured in the same run: one colour image of
+one eye at full size. The machine's load average is reported: other processes inflate wall
+times.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import os
+import resource
 import time
 
 import numpy as np
@@ -42,26 +46,35 @@ def _scene() -> PhantomScene:
     ).validate()
 
 
+def _cpu_seconds() -> float:
+    """User + system CPU time of this process, all threads (llvmpipe renders on threads)."""
+    usage = resource.getrusage(resource.RUSAGE_SELF)
+    return usage.ru_utime + usage.ru_stime
+
+
 def _time_frames(
     preview, ports: list[str], frames: int, warmup: int = 2
-) -> tuple[float, list[float]]:
-    """(median s per frame, all times) evaluating `ports` after a small platform move."""
+) -> tuple[float, float, float]:
+    """(median wall s, min wall s, median CPU s) per frame evaluating `ports` after a small
+    platform move. CPU time is less sensitive than wall time to other processes sharing the
+    machine; wall time is what a Diagram run sees."""
     geometry = preview.geometry
     context = preview.diagram.CreateDefaultContext()
     outputs = [preview.diagram.GetOutputPort(name) for name in ports]
-    times = []
+    times, cpu = [], []
     for i in range(warmup + frames):
         offset = 0.0005 * np.array([np.cos(i), np.sin(i), 0.0, 0.0, 0.0, 0.0])
         R, p = pose_from_offsets(geometry, offset)
         X = np.eye(4)
         X[:3, :3], X[:3, 3] = R, p
         preview.fix_platform_pose(context, X)
-        start = time.perf_counter()
+        start, start_cpu = time.perf_counter(), _cpu_seconds()
         for port in outputs:
             port.Eval(context)
         if i >= warmup:
             times.append(time.perf_counter() - start)
-    return float(np.median(times)), times
+            cpu.append(_cpu_seconds() - start_cpu)
+    return float(np.median(times)), float(np.min(times)), float(np.median(cpu))
 
 
 def run(
@@ -95,8 +108,10 @@ def run(
         t0 = time.perf_counter()
         preview.diagram.GetOutputPort(ports[0]).Eval(context)
         results[f"{key}_first_render_s"] = time.perf_counter() - t0
-        median, _ = _time_frames(preview, ports, frames)
+        median, fastest, cpu = _time_frames(preview, ports, frames)
         results[f"{key}_s"] = median
+        results[f"{key}_min_s"] = fastest
+        results[f"{key}_cpu_s"] = cpu
         return median
 
     baseline = measure("mono_color_full", full, ["left_color"], eyes=("left",))
@@ -109,6 +124,12 @@ def run(
         full,
         ["left_color", "right_color", "left_label", "right_label", "left_depth", "right_depth"],
     )
+    measure(
+        "stereo_color_full_renderer_per_eye",
+        full,
+        ["left_color", "right_color"],
+        renderer=RendererConfig(per_eye=True),
+    )
     measure("stereo_color_small", small, ["left_color", "right_color"])
     measure(
         "stereo_color_label_small",
@@ -116,10 +137,13 @@ def run(
         ["left_color", "right_color", "left_label", "right_label"],
     )
     results["stereo_full_fps"] = 1.0 / stereo
+    results["stereo_full_fps_best"] = 1.0 / results["stereo_color_full_min_s"]
     results["stereo_small_fps"] = 1.0 / results["stereo_color_small_s"]
     for key in list(results):
-        if key.endswith("_s") and not key.endswith(("build_s", "render_s")):
+        if key.endswith("_s") and not key.endswith(("build_s", "render_s", "min_s", "cpu_s")):
             results[key[:-2] + "_ratio_to_mono_full"] = results[key] / baseline
+    results["load_average_1min"] = os.getloadavg()[0]
+    results["cpu_count"] = os.cpu_count()
     results["full_size"] = list(full_size)
     results["small_size"] = list(small_size)
     results["frames"] = frames

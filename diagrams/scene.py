@@ -13,8 +13,6 @@ analysis/ (scene, meshes, camera model).
   and example images.
 """
 
-from __future__ import annotations
-
 import dataclasses
 from pathlib import Path
 
@@ -54,7 +52,10 @@ class RendererConfig:
     """RenderEngineVtk settings (the lights come from `Lighting`)."""
 
     name: str = "vtk"
-    """SceneGraph renderer name; both eyes share it."""
+    """SceneGraph renderer name; both eyes share it unless per_eye."""
+    per_eye: bool = False
+    """One RenderEngineVtk per eye (named <name>_left, <name>_right) instead of a shared one.
+    Measured: no faster (the renderer is CPU-bound in llvmpipe's shaders either way)."""
     backend: str = "EGL"
     """VTK OpenGL backend: "EGL" (headless) or "GLX"."""
     exposure: float | None = None
@@ -62,7 +63,7 @@ class RendererConfig:
     clear_color: list[float] = dataclasses.field(default_factory=lambda: [0.0, 0.0, 0.0])
     """RGB 0..1 background (nothing but the slab is in view)."""
 
-    def validate(self) -> RendererConfig:
+    def validate(self) -> "RendererConfig":
         if self.backend not in ("EGL", "GLX", ""):
             raise ValueError(
                 f"renderer field 'backend' must be 'EGL' or 'GLX', got {self.backend!r}"
@@ -201,7 +202,8 @@ class StereoEndoscopeHandles:
     """"left" / "right" -> RgbdSensor."""
     X_WC: dict[str, np.ndarray]
     """Eye -> (4, 4) pose of its optical frame C in W."""
-    renderer_name: str
+    renderer_names: dict[str, str]
+    """Eye -> SceneGraph renderer name."""
 
     def color_output(self, eye: str) -> OutputPort:
         """ImageRgba8U, (H, W, 4)."""
@@ -239,10 +241,12 @@ def add_stereo_endoscope(
     are not needed."""
     camera.validate()
     renderer = (renderer or RendererConfig()).validate()
-    if not scene_graph.HasRenderer(renderer.name):
-        scene_graph.AddRenderer(
-            renderer.name, MakeRenderEngineVtk(render_engine_params(lighting, renderer))
-        )
+    names = {eye: f"{renderer.name}_{eye}" if renderer.per_eye else renderer.name for eye in eyes}
+    for name in sorted(set(names.values())):
+        if not scene_graph.HasRenderer(name):
+            scene_graph.AddRenderer(
+                name, MakeRenderEngineVtk(render_engine_params(lighting, renderer))
+            )
     info = CameraInfo(
         width=camera.width_px,
         height=camera.height_px,
@@ -251,15 +255,15 @@ def add_stereo_endoscope(
         center_x=camera.cx,
         center_y=camera.cy,
     )
-    core = RenderCameraCore(
-        renderer.name, info, ClippingRange(camera.near, camera.far), RigidTransform()
-    )
     poses = {"left": np.asarray(X_WC_left, dtype=float)}
     poses["right"] = right_eye_pose(camera, poses["left"])
     sensors, X_WC = {}, {}
     for eye in eyes:
         if eye not in EYES:
             raise ValueError(f"eyes must be among {EYES}, got {eye!r}")
+        core = RenderCameraCore(
+            names[eye], info, ClippingRange(camera.near, camera.far), RigidTransform()
+        )
         sensor = builder.AddNamedSystem(
             f"endoscope_{eye}",
             RgbdSensor(
@@ -271,9 +275,7 @@ def add_stereo_endoscope(
         )
         builder.Connect(scene_graph.get_query_output_port(), sensor.query_object_input_port())
         sensors[eye], X_WC[eye] = sensor, poses[eye]
-    return StereoEndoscopeHandles(
-        camera=camera, sensors=sensors, X_WC=X_WC, renderer_name=renderer.name
-    )
+    return StereoEndoscopeHandles(camera=camera, sensors=sensors, X_WC=X_WC, renderer_names=names)
 
 
 # ---------------------------------------------------------------------------------- preview

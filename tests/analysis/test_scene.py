@@ -84,6 +84,7 @@ def test_heights():
         ("bodies:\n- {top: bumpy}\n", "'top' must be one of"),
         ("bodies:\n- {position: [0.049, 0.0]}\n", "inside the slab"),
         ("bodies:\n- {name: a}\n- {name: a, position: [0.01, 0]}\n", "unique"),
+        ("bodies:\n- {name: slab}\n", "unique"),
         ("bodies:\n- {}\n- {position: [0.003, 0.0]}\n", "overlapping"),
         ("bodies:\n- {}\n- {position: [0.0043, 0.0]}\n", "apart"),
         ("slab: {thickness: -0.001}\n", "'thickness' must be a finite number > 0"),

@@ -1,6 +1,7 @@
 import cv2
 import numpy as np
 import pytest
+from pydrake.common.yaml import yaml_load_typed
 from pydrake.geometry import Role
 from pydrake.systems.framework import DiagramBuilder
 
@@ -184,3 +185,5 @@ def test_builders_wire_ports_and_lights(tmp_path):
     assert (fill.type, fill.frame) == ("directional", "world")
     with pytest.raises(ValueError, match="backend"):
         RendererConfig(backend="OSMesa").validate()
+    config = yaml_load_typed(schema=RendererConfig, data="exposure: 1.5\nclear_color: [0, 0, 1]")
+    assert config.validate().exposure == 1.5 and config.name == "vtk"
