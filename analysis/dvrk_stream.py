@@ -65,7 +65,6 @@ Filter semantics (`MtmStreamFilter`, times are the receiver's clock, seconds):
   trip. Keep the pedal link on a quiet network (loopback or a direct cable).
 """
 
-from __future__ import annotations
 
 import copy
 import dataclasses
@@ -180,7 +179,7 @@ class MtmStreamConfig:
     """Consecutive increasing STALE poses, while tripped, that make the filter adopt a
     restarted dVRK clock."""
 
-    def validate(self, *, source: str = "MtmStreamConfig") -> MtmStreamConfig:
+    def validate(self, *, source: str = "MtmStreamConfig") -> "MtmStreamConfig":
         def fail(field: str, expected: str) -> None:
             value = getattr(self, field)
             raise ValueError(f"{source}: field '{field}' must be {expected}, got {value!r}")
@@ -273,7 +272,7 @@ def project_to_rotation(R: np.ndarray) -> np.ndarray:
     return U @ Vt
 
 
-def _parse_pose(payload, config: MtmStreamConfig) -> PoseMessage:
+def _parse_pose(payload, config: MtmStreamConfig) -> "PoseMessage":
     if not isinstance(payload, dict):
         raise _RejectError(Reason.WRONG_TYPE, f"payload must be an object, got {_short(payload)}")
     valid = _field(payload, "Valid", "payload")
@@ -287,9 +286,11 @@ def _parse_pose(payload, config: MtmStreamConfig) -> PoseMessage:
         raise _RejectError(Reason.WRONG_TYPE, f"Position must be an object, got {_short(position)}")
     R = _rotation(_field(position, "Rotation", "Position"))
     p = np.array(_vector(_field(position, "Translation", "Position"), 3, "Translation"))
-    if not np.all(np.isfinite(R @ R.T)):  # entries near 1e308 overflow here
+    with np.errstate(over="ignore", invalid="ignore"):
+        gram = R @ R.T
+    if not np.all(np.isfinite(gram)):  # entries near 1e308 overflow here
         raise _RejectError(Reason.NON_FINITE, "Rotation entries overflow")
-    error = float(np.abs(R @ R.T - np.eye(3)).max())
+    error = float(np.abs(gram - np.eye(3)).max())
     if not error <= config.orthonormal_tolerance:
         raise _RejectError(
             Reason.NOT_ORTHONORMAL,
@@ -308,7 +309,7 @@ def _parse_pose(payload, config: MtmStreamConfig) -> PoseMessage:
     return PoseMessage(R_MwM=R, p_MwM=p, timestamp=timestamp, orthonormal_error=error)
 
 
-def _parse_button(payload) -> ButtonMessage:
+def _parse_button(payload) -> "ButtonMessage":
     if not isinstance(payload, dict):
         raise _RejectError(Reason.WRONG_TYPE, f"payload must be an object, got {_short(payload)}")
     raw = _field(payload, "Type", "payload")
@@ -336,7 +337,7 @@ def _parse_button(payload) -> ButtonMessage:
     return ButtonMessage(type=kind, timestamp=timestamp, valid=valid)
 
 
-def parse_datagram(data: bytes, config: MtmStreamConfig | None = None) -> ParsedDatagram:
+def parse_datagram(data: bytes, config: MtmStreamConfig | None = None) -> "ParsedDatagram":
     """Parses one sawSocketStreamer datagram; never raises on bad input.
 
     Args:
@@ -427,7 +428,7 @@ class MtmStatus:
     pedal_pressed: bool = False
     tripped: bool = True
 
-    def __deepcopy__(self, memo) -> MtmStatus:
+    def __deepcopy__(self, memo) -> "MtmStatus":
         return self  # immutable
 
     def count(self, reason: Reason) -> int:
@@ -475,11 +476,11 @@ class MtmStreamFilter:
         clone._reset_candidates = list(self._reset_candidates)
         return clone
 
-    def copy(self) -> MtmStreamFilter:
+    def copy(self) -> "MtmStreamFilter":
         return copy.deepcopy(self)
 
     # ---------------------------------------------------------------------- inputs
-    def feed(self, arrival_time: float, datagram: bytes) -> ParsedDatagram:
+    def feed(self, arrival_time: float, datagram: bytes) -> "ParsedDatagram":
         """Processes one datagram that arrived at ``arrival_time`` (s, receiver clock).
 
         Returns the parse result with the stateful rejections (stale, out of order,
@@ -652,19 +653,19 @@ class MtmStreamFilter:
 
     # ---------------------------------------------------------------------- outputs
     @property
-    def output(self) -> MtmOutput:
+    def output(self) -> "MtmOutput":
         return MtmOutput(
             R_MwM=self._R, p_MwM=self._p, pedal_pressed=self._pedal_output(), valid=self._valid
         )
 
     @property
-    def status(self) -> MtmStatus:
+    def status(self) -> "MtmStatus":
         return self._status
 
 
 def feed_all(
     stream_filter: MtmStreamFilter, timed_datagrams: Iterable[tuple[float, bytes]]
-) -> MtmOutput:
+) -> "MtmOutput":
     """Feeds (arrival_time, datagram) pairs in order and returns the final output."""
     for arrival_time, datagram in timed_datagrams:
         stream_filter.feed(arrival_time, datagram)

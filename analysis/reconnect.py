@@ -44,3 +44,18 @@ class ExponentialBackoff:
         self.delay = self.initial
         self.next_attempt = -float("inf")
         self.failures = 0
+
+
+def _port_errors() -> tuple[type[BaseException], ...]:
+    errors: tuple[type[BaseException], ...] = (OSError,)  # serial.SerialException is one
+    try:
+        import termios  # POSIX: tcflush/tcgetattr on a vanished tty raise termios.error
+
+        errors += (termios.error,)
+    except ImportError:  # pragma: no cover - Windows
+        pass
+    return errors
+
+
+PORT_ERRORS = _port_errors()
+"""Exceptions a serial port raises when the device fails or vanishes."""

@@ -15,8 +15,9 @@ Protocol (57600 baud, 8N1, ASCII, no checksum, no reply):
 
 Rounding decision: translations are rounded to the NEAREST 0.01 in (every code decodes to an
 exact multiple of 0.01 in), not floored as the stock Python client's ``int((v + 0.5) * 100)``
-does; flooring loses up to 0.01 in and, in floating point, turns e.g. 0.07 in into code 56
-(0.06 in). Angles are rounded to the nearest degree likewise.
+does; flooring loses up to 0.01 in and, in floating point, is one step short for 9 of the
+100 exactly representable values (e.g. 0.08 in becomes code 57, 0.07 in). Angles are
+rounded to the nearest degree likewise.
 
 Rotation convention: the firmware builds, from its (phi, theta, psi) = (roll, pitch, yaw)
 parameters, the matrix `firmware_matrix` and places platform anchor i at
@@ -33,8 +34,8 @@ predicts where the plate ends up: the exact servo angles for the firmware's anch
 (closed-form IK of ``(M, T)``, i.e. the firmware's bisection without its 0.01 in
 tolerance) followed by our forward kinematics. For single-axis rotations and pure
 translations this is the commanded pose to the quantisation; for combined rotations it
-differs by the firmware's shear (measured by the tests: a few tenths of a degree at
-10 deg about two axes).
+differs by the firmware's shear (0.86 deg and 0.15 mm for roll 5 deg with yaw 10 deg;
+much of the SPRK's +-15 deg box is unreachable at home height for roll and pitch anyway).
 """
 
 from __future__ import annotations
@@ -160,7 +161,8 @@ def quantise_offsets(offsets) -> Quantised:
     codes: list[int] = []
     clamped: list[bool] = []
     for value in values[:3]:
-        steps = np.rint(value / INCH / TRANSLATION_STEP_IN)
+        with np.errstate(over="ignore"):  # huge values become +-inf and are clamped
+            steps = np.rint(value / INCH / TRANSLATION_STEP_IN)
         code = TRANSLATION_CODE_CENTER + steps
         codes.append(int(np.clip(code, 0, TRANSLATION_CODE_MAX)))
         clamped.append(bool(code < 0 or code > TRANSLATION_CODE_MAX))

@@ -23,8 +23,6 @@ The sockets belong to the system, not to a Context: run one live Context at a ti
 `close()` (or use the system as a context manager) to release the ports.
 """
 
-from __future__ import annotations
-
 import contextlib
 import dataclasses
 import logging
@@ -66,7 +64,7 @@ class DvrkSocketMtmConfig(MtmStreamConfig):
     log_period: float = 1.0
     """s: at most one log line per kind of problem per period."""
 
-    def validate(self, *, source: str = "DvrkSocketMtmConfig") -> DvrkSocketMtmConfig:
+    def validate(self, *, source: str = "DvrkSocketMtmConfig") -> "DvrkSocketMtmConfig":
         super().validate(source=source)
         parse_udp_address(self.pose_address, field=f"{source}: field 'pose_address'")
         if self.button_address is not None:
@@ -157,7 +155,7 @@ class DvrkSocketMtm(LeafSystem):
 
     # ------------------------------------------------------------------- lifecycle
     @property
-    def config(self) -> DvrkSocketMtmConfig:
+    def config(self) -> "DvrkSocketMtmConfig":
         return self._config
 
     @property
@@ -179,7 +177,7 @@ class DvrkSocketMtm(LeafSystem):
                 sock.close()
         self._closed = True
 
-    def __enter__(self) -> DvrkSocketMtm:
+    def __enter__(self) -> "DvrkSocketMtm":
         return self
 
     def __exit__(self, *exc) -> None:

@@ -23,8 +23,6 @@ non-finite command is refused and the servos keep their last goal. The port belo
 system, not to a Context: run one live Context at a time.
 """
 
-from __future__ import annotations
-
 import contextlib
 import dataclasses
 import logging
@@ -52,7 +50,7 @@ from dwellcam.analysis.kinematics import (
     inverse_kinematics,
 )
 from dwellcam.analysis.rate_limited_log import RateLimitedLog
-from dwellcam.analysis.reconnect import ExponentialBackoff
+from dwellcam.analysis.reconnect import PORT_ERRORS, ExponentialBackoff
 
 _logger = logging.getLogger(__name__)
 
@@ -77,7 +75,7 @@ class DynamixelServosConfig:
     reconnect_max_delay: float = 5.0
     log_period: float = 1.0
 
-    def validate(self, *, source: str = "DynamixelServosConfig") -> DynamixelServosConfig:
+    def validate(self, *, source: str = "DynamixelServosConfig") -> "DynamixelServosConfig":
         def fail(field: str, expected: str) -> None:
             raise ValueError(
                 f"{source}: field '{field}' must be {expected}, got {getattr(self, field)!r}"
@@ -130,7 +128,7 @@ class DynamixelStatus:
     last_measurement_time: float = math.nan
     """s, driver clock: the last successful sync read."""
 
-    def __deepcopy__(self, memo) -> DynamixelStatus:
+    def __deepcopy__(self, memo) -> "DynamixelStatus":
         return self
 
     @property
@@ -144,7 +142,7 @@ class _Measured:
     angles: np.ndarray
     status: DynamixelStatus
 
-    def __deepcopy__(self, memo) -> _Measured:
+    def __deepcopy__(self, memo) -> "_Measured":
         return self
 
 
@@ -204,7 +202,7 @@ class DynamixelServos(LeafSystem):
 
     # ------------------------------------------------------------------- lifecycle
     @property
-    def config(self) -> DynamixelServosConfig:
+    def config(self) -> "DynamixelServosConfig":
         return self._config
 
     def close(self) -> None:
@@ -212,12 +210,12 @@ class DynamixelServos(LeafSystem):
         if self._port is not None and self._config.torque_off_on_exit and not self._closed:
             try:
                 self._set_torque(False)
-            except (serial.SerialException, OSError) as error:
+            except PORT_ERRORS as error:
                 self._log.log("exit", logging.ERROR, f"DynamixelServos: torque off: {error}")
         self._disconnect()
         self._closed = True
 
-    def __enter__(self) -> DynamixelServos:
+    def __enter__(self) -> "DynamixelServos":
         return self
 
     def __exit__(self, *exc) -> None:
@@ -225,7 +223,7 @@ class DynamixelServos(LeafSystem):
 
     def _disconnect(self) -> None:
         if self._port is not None:
-            with contextlib.suppress(serial.SerialException, OSError, AttributeError):
+            with contextlib.suppress(*PORT_ERRORS, AttributeError):
                 self._port.closePort()
         self._port = None
 
@@ -242,13 +240,13 @@ class DynamixelServos(LeafSystem):
                 errors.append(f"id {servo_id}: {self._packet.getRxPacketError(error)}")
         return errors
 
-    def _connect(self, now: float, status: DynamixelStatus) -> DynamixelStatus:
+    def _connect(self, now: float, status: DynamixelStatus) -> "DynamixelStatus":
         port = sdk.PortHandler(self._config.port)
         try:
             opened = port.openPort() and port.setBaudRate(self._config.baudrate)
             if not opened:
                 raise serial.SerialException(f"baud rate {self._config.baudrate} refused")
-        except (serial.SerialException, OSError, ValueError) as error:
+        except (*PORT_ERRORS, ValueError) as error:
             wait = self._backoff.failed(now)
             message = f"cannot open {self._config.port!r}: {error}"
             self._log.log(
@@ -308,23 +306,23 @@ class DynamixelServos(LeafSystem):
             return
         now = self._clock()
         status = dataclasses.replace(measured.status, cycles=measured.status.cycles + 1)
-        if self._port is None and self._backoff.ready(now):
-            status = self._connect(now, status)
-        if self._port is not None:
-            try:
+        try:
+            if self._port is None and self._backoff.ready(now):
+                status = self._connect(now, status)
+            if self._port is not None:
                 status = self._write_goals(context, status, now)
                 measured, status = self._read_present(measured, status, now)
                 if now >= self._next_error_read:
                     self._next_error_read = now + self._config.hardware_error_period
                     status = self._read_hardware_errors(status, now)
-            except (serial.SerialException, OSError, TypeError) as error:
-                # TypeError: the sdk indexes a None packet when the port dies mid-read.
-                status = self._port_failed(now, status, error)
+        except (*PORT_ERRORS, TypeError) as error:
+            # TypeError: the sdk indexes a None packet when the port dies mid-read.
+            status = self._port_failed(now, status, error)
         state.get_mutable_abstract_state(self._state_index).set_value(
             dataclasses.replace(measured, status=status)
         )
 
-    def _write_goals(self, context, status: DynamixelStatus, now: float) -> DynamixelStatus:
+    def _write_goals(self, context, status: DynamixelStatus, now: float) -> "DynamixelStatus":
         if not self._command_port.HasValue(context):
             return status
         angles = self._command_port.Eval(context)
@@ -379,7 +377,7 @@ class DynamixelServos(LeafSystem):
         )
         return _Measured(fk.X_BP, angles, status), status
 
-    def _read_hardware_errors(self, status: DynamixelStatus, now: float) -> DynamixelStatus:
+    def _read_hardware_errors(self, status: DynamixelStatus, now: float) -> "DynamixelStatus":
         address = self._servo.addr_hardware_error_status
         group = sdk.GroupSyncRead(self._port, self._packet, address, 1)
         for servo_id in self._ids:
@@ -402,7 +400,7 @@ class DynamixelServos(LeafSystem):
         return dataclasses.replace(status, hardware_errors=values, hardware_error_text=texts)
 
     # --------------------------------------------------------------------- outputs
-    def _measured(self, context) -> _Measured:
+    def _measured(self, context) -> "_Measured":
         return context.get_abstract_state(self._state_index).get_value()
 
     def _calc_pose(self, context, output) -> None:

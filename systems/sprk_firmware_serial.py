@@ -26,8 +26,6 @@ Homes (``h``) on the first connection (``home_on_start``) and in `close()`
 (``home_on_exit``).
 """
 
-from __future__ import annotations
-
 import contextlib
 import dataclasses
 import logging
@@ -43,7 +41,7 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 
 from dwellcam.analysis.kinematics import StewartGeometry, inverse_kinematics
 from dwellcam.analysis.rate_limited_log import RateLimitedLog
-from dwellcam.analysis.reconnect import ExponentialBackoff
+from dwellcam.analysis.reconnect import PORT_ERRORS, ExponentialBackoff
 from dwellcam.analysis.sprk_firmware import (
     BAUDRATE,
     HOME_FRAME,
@@ -77,7 +75,7 @@ class SprkFirmwareSerialConfig:
     reconnect_max_delay: float = 5.0
     log_period: float = 1.0
 
-    def validate(self, *, source: str = "SprkFirmwareSerialConfig") -> SprkFirmwareSerialConfig:
+    def validate(self, *, source: str = "SprkFirmwareSerialConfig") -> "SprkFirmwareSerialConfig":
         def fail(field: str, expected: str) -> None:
             raise ValueError(
                 f"{source}: field '{field}' must be {expected}, got {getattr(self, field)!r}"
@@ -123,7 +121,7 @@ class SprkSerialStatus:
     model_reachable: bool = True
     """False when the firmware model found no servo solution for the last frame."""
 
-    def __deepcopy__(self, memo) -> SprkSerialStatus:
+    def __deepcopy__(self, memo) -> "SprkSerialStatus":
         return self
 
 
@@ -135,7 +133,7 @@ class _Told:
     servo_angles: np.ndarray
     status: SprkSerialStatus
 
-    def __deepcopy__(self, memo) -> _Told:
+    def __deepcopy__(self, memo) -> "_Told":
         return self
 
 
@@ -199,7 +197,7 @@ class SprkFirmwareSerial(LeafSystem):
 
     # ------------------------------------------------------------------- lifecycle
     @property
-    def config(self) -> SprkFirmwareSerialConfig:
+    def config(self) -> "SprkFirmwareSerialConfig":
         return self._config
 
     def close(self) -> None:
@@ -207,12 +205,12 @@ class SprkFirmwareSerial(LeafSystem):
         if self._serial is not None and self._config.home_on_exit and not self._closed:
             try:
                 self._serial.write(HOME_FRAME)
-            except (serial.SerialException, OSError) as error:
+            except PORT_ERRORS as error:
                 self._log.log("exit", logging.ERROR, f"SprkFirmwareSerial: home on exit: {error}")
         self._disconnect()
         self._closed = True
 
-    def __enter__(self) -> SprkFirmwareSerial:
+    def __enter__(self) -> "SprkFirmwareSerial":
         return self
 
     def __exit__(self, *exc) -> None:
@@ -220,11 +218,11 @@ class SprkFirmwareSerial(LeafSystem):
 
     def _disconnect(self) -> None:
         if self._serial is not None:
-            with contextlib.suppress(serial.SerialException, OSError):
+            with contextlib.suppress(*PORT_ERRORS):
                 self._serial.close()
         self._serial = None
 
-    def _connect(self, now: float, status: SprkSerialStatus) -> SprkSerialStatus:
+    def _connect(self, now: float, status: SprkSerialStatus) -> "SprkSerialStatus":
         try:
             self._serial = serial.serial_for_url(
                 self._config.port,
@@ -235,7 +233,7 @@ class SprkFirmwareSerial(LeafSystem):
                 timeout=0,
                 write_timeout=self._config.write_timeout,
             )
-        except (serial.SerialException, OSError, ValueError) as error:
+        except (*PORT_ERRORS, ValueError) as error:
             self._serial = None
             wait = self._backoff.failed(now)
             message = f"cannot open {self._config.port!r}: {error}"
@@ -301,12 +299,12 @@ class SprkFirmwareSerial(LeafSystem):
             told = dataclasses.replace(told, status=status)
         state.get_mutable_abstract_state(self._state_index).set_value(told)
 
-    def _write(self, now, frame, kind, quantised, told: _Told, status) -> _Told:
+    def _write(self, now, frame, kind, quantised, told: _Told, status) -> "_Told":
         try:
             written = self._serial.write(frame)  # one write per frame
             if written != len(frame):
                 raise serial.SerialException(f"wrote {written} of {len(frame)} bytes")
-        except (serial.SerialException, OSError) as error:
+        except PORT_ERRORS as error:
             self._disconnect()
             wait = self._backoff.failed(now)
             self._scheduler.force = True
@@ -354,7 +352,7 @@ class SprkFirmwareSerial(LeafSystem):
         return _Told(X_BP, angles, status)
 
     # --------------------------------------------------------------------- outputs
-    def _told(self, context) -> _Told:
+    def _told(self, context) -> "_Told":
         return context.get_abstract_state(self._state_index).get_value()
 
     def _calc_pose(self, context, output) -> None:

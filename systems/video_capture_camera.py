@@ -19,8 +19,6 @@ construction). The capture belongs to the system: run one live
 Context at a time and `close()` it (or use the system as a context manager).
 """
 
-from __future__ import annotations
-
 import dataclasses
 import logging
 import math
@@ -56,7 +54,7 @@ class VideoCaptureCameraConfig:
     reopen_max_delay: float = 5.0
     log_period: float = 1.0
 
-    def validate(self, *, source: str = "VideoCaptureCameraConfig") -> VideoCaptureCameraConfig:
+    def validate(self, *, source: str = "VideoCaptureCameraConfig") -> "VideoCaptureCameraConfig":
         def fail(field: str, expected: str) -> None:
             raise ValueError(
                 f"{source}: field '{field}' must be {expected}, got {getattr(self, field)!r}"
@@ -99,7 +97,7 @@ class CameraStatus:
     width_px: int = 0
     height_px: int = 0
 
-    def __deepcopy__(self, memo) -> CameraStatus:
+    def __deepcopy__(self, memo) -> "CameraStatus":
         return self
 
 
@@ -109,7 +107,7 @@ class _Frame:
     right: np.ndarray | None
     status: CameraStatus
 
-    def __deepcopy__(self, memo) -> _Frame:
+    def __deepcopy__(self, memo) -> "_Frame":
         return self  # arrays are read-only
 
 
@@ -175,7 +173,7 @@ class VideoCaptureCamera(LeafSystem):
 
     # ------------------------------------------------------------------- lifecycle
     @property
-    def config(self) -> VideoCaptureCameraConfig:
+    def config(self) -> "VideoCaptureCameraConfig":
         return self._config
 
     def close(self) -> None:
@@ -184,13 +182,13 @@ class VideoCaptureCamera(LeafSystem):
         self._capture = None
         self._closed = True
 
-    def __enter__(self) -> VideoCaptureCamera:
+    def __enter__(self) -> "VideoCaptureCamera":
         return self
 
     def __exit__(self, *exc) -> None:
         self.close()
 
-    def _open(self, now: float, status: CameraStatus) -> CameraStatus:
+    def _open(self, now: float, status: CameraStatus) -> "CameraStatus":
         try:
             capture = cv2.VideoCapture(self._config.capture_argument())
             opened = capture.isOpened()
@@ -285,7 +283,7 @@ class VideoCaptureCamera(LeafSystem):
         return True, image
 
     # --------------------------------------------------------------------- outputs
-    def _frame(self, context) -> _Frame:
+    def _frame(self, context) -> "_Frame":
         return context.get_abstract_state(self._state_index).get_value()
 
     def _calc_image(self, context, output, *, right_half: bool) -> None:
