@@ -313,20 +313,27 @@ class FirmwareModel:
 class FrameScheduler:
     """When to write a frame: on a change, at most ``max_rate_hz``, plus a keep-alive.
 
-    The stock firmware needs no keep-alive (it holds the last pose); the slow resend repairs
-    a frame the firmware may have misread. ``keepalive_period`` 0 disables it.
+    The rate limit keeps a grid of send slots ``1 / max_rate_hz`` apart: a frame may go at
+    or after the next slot, and the slot after that is one period later on the grid (so a
+    poll that comes late by a fraction of a period does not lower the average rate; one
+    interval can then be shorter than a period, never shorter than 3/4 of it, and the
+    average never exceeds the limit). After an idle spell the grid restarts at the send
+    time. The stock firmware needs no keep-alive
+    (it holds the last pose); the slow resend repairs a frame it may have misread.
+    ``keepalive_period`` 0 disables it.
     """
 
     max_rate_hz: float = 100.0
     keepalive_period: float = 1.0
     last_frame: bytes | None = None
     last_time: float = -math.inf
+    next_slot: float = -math.inf
     force: bool = False
     """Send the next frame even if unchanged (after a reconnection)."""
 
     def decide(self, now: float, frame: bytes) -> str | None:
         """'forced', 'change', 'keepalive' or None (do not send now)."""
-        if now - self.last_time < 1.0 / self.max_rate_hz:
+        if now < self.next_slot - 1e-6:  # (1 us of slack for rounding on the slot grid)
             return None
         if self.force:
             return "forced"
@@ -337,6 +344,11 @@ class FrameScheduler:
         return None
 
     def sent(self, now: float, frame: bytes) -> None:
+        period = 1.0 / self.max_rate_hz
+        if now - self.next_slot >= period:  # idle for a while: restart the grid
+            self.next_slot = now + period
+        else:  # stay on the grid, but never closer than 3/4 of a period to this frame
+            self.next_slot = max(self.next_slot + period, now + 0.75 * period)
         self.last_frame = frame
         self.last_time = now
         self.force = False

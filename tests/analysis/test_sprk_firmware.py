@@ -229,3 +229,23 @@ def test_scheduler_rate_limit_change_and_keepalive():
     s.force = True
     assert s.decide(1.010, b) == "forced"
     assert FrameScheduler(keepalive_period=0.0).decide(0.0, a) == "change"
+
+
+def test_scheduler_grid_keeps_the_average_rate_under_late_polls():
+    s = FrameScheduler(max_rate_hz=100.0, keepalive_period=0.0)
+    sent = []
+    t = 0.0
+    k = 0
+    while t < 1.0:
+        t = k * 0.001 + (0.0007 if k % 3 == 0 else 0.0)  # polls 1 ms apart, some late
+        frame = b"a%012d" % k
+        if s.decide(t, frame):
+            s.sent(t, frame)
+            sent.append(t)
+        k += 1
+    intervals = np.diff(sent)
+    assert 99 <= len(sent) <= 101  # 100 Hz on average despite the late polls
+    assert intervals.min() >= 0.0075 and np.mean(intervals) >= 0.00999
+    # After an idle spell the grid restarts: no burst of catch-up frames.
+    s.sent(5.0, b"x")
+    assert s.decide(5.005, b"y") is None and s.decide(5.010, b"y") == "change"

@@ -74,8 +74,18 @@ def write_log(monkeypatch):
     return log
 
 
+class WallClock:
+    """time.monotonic, remembering the last reading (the driver's 'now' of each poll)."""
+
+    last = 0.0
+
+    def __call__(self) -> float:
+        self.last = time.monotonic()
+        return self.last
+
+
 def build(command, peer_path, *, sim_clock=True, **config):
-    clock = SimClock() if sim_clock else time.monotonic
+    clock = SimClock() if sim_clock else WallClock()
     builder = DiagramBuilder()
     source = builder.AddSystem(CommandSource(command))
     driver = builder.AddSystem(
@@ -85,6 +95,7 @@ def build(command, peer_path, *, sim_clock=True, **config):
     simulator = Simulator(builder.Build())
     if sim_clock:
         clock.context = simulator.get_context()
+    driver.clock = clock  # for the tests
     return driver, simulator
 
 
@@ -222,6 +233,7 @@ def test_real_time_rate_limit_on_the_wire(write_log):
         driver, simulator = build(
             lambda t: pose(x_in=0.4 * math.sin(20 * t)), peer.device_path, sim_clock=False
         )
+        write_log.clock = lambda: driver.clock.last  # stamp writes with the driver's 'now'
         simulator.set_target_realtime_rate(1.0)
         simulator.AdvanceTo(0.3)
         _, _, status = driver_outputs(driver, simulator)
@@ -230,9 +242,12 @@ def test_real_time_rate_limit_on_the_wire(write_log):
         frames, _, violations = peer.snapshot()
     assert violations == [] and peer.split_frames == 0
     write_times = np.array([t for t, _ in write_log[:-1]])
-    assert np.all(np.diff(write_times) >= 0.0095)  # stamped just after the driver's clock
+    intervals = np.diff(write_times)
+    assert (
+        np.mean(intervals) >= 0.0099 - 1e-9 and intervals.min() >= 0.0075 - 1e-9
+    )  # <= 100 Hz on average
     arrivals = np.array([f.time for f in frames[:-1]])
-    assert np.median(np.diff(arrivals)) == pytest.approx(0.0105, abs=0.002)
+    assert np.median(np.diff(arrivals)) == pytest.approx(0.010, abs=0.002)
     assert 20 <= status.pose_frames <= 31
 
 
