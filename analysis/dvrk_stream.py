@@ -65,7 +65,6 @@ Filter semantics (`MtmStreamFilter`, times are the receiver's clock, seconds):
   trip. Keep the pedal link on a quiet network (loopback or a direct cable).
 """
 
-
 import copy
 import dataclasses
 import enum
