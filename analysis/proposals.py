@@ -1,0 +1,587 @@
+"""Region proposals: candidate foreign bodies in the first endoscope image (paper section IV-A).
+
+Two methods return the same `Region` objects (box, closed contour, mask):
+
+``paper``
+    Faithful to section IV-A: several HSV thresholds (one per colour band), each thresholded
+    image is de-noised with a bilateral filter, Canny finds its edges, closed edge contours
+    become bounding boxes, and the boxes are pruned for size and containment. Its failure
+    modes are the paper's (figure 10): a white specular streak across a coloured body is
+    outside every colour threshold and splits the body into two boxes; boxes follow Canny
+    edges (about a pixel off the body outline); a body cut by the image border has an open
+    edge curve and is lost (the paper keeps closed contours only).
+
+``improved`` (default)
+    1. Works at reduced resolution (about 480 px wide, an integer factor of the frame) and
+       estimates the slab from the frame itself: its chromaticity ``rgb / (r + g + b)`` (median,
+       so white balance and gain changes do not matter) and its brightness as a quadratic
+       surface over the image (the light sits at the lens, so the slab darkens outwards).
+    2. A pixel belongs to a body if its chromaticity is far from the slab's (threshold: the
+       larger of ``min_chroma_distance`` and ``noise_k`` robust standard deviations of the
+       slab's chroma distance). Chromaticity is independent of brightness, so shading on the
+       rounded bodies does not matter.
+    3. Specular highlights: a pixel that is clearly brighter than the slab there (value above
+       the fitted slab surface by ``highlight_margin``) and not strongly saturated is a
+       highlight candidate. Highlight pixels join the body they touch (connected components
+       of body | highlight), so a streak that cuts a body no longer splits it; components that
+       are mostly highlight (a glint on the slab) are dropped.
+    4. Over-segmentation: components of similar mean chromaticity within ``merge_gap_px``
+       (low-resolution pixels) of each other are merged.
+    5. Refinement at full resolution: inside each box, the band of +-1 low-resolution pixel
+       around the coarse outline is re-classified at full resolution, holes are filled, and
+       the box is the tight bounding box of the refined mask.
+
+Images are (H, W, 3) uint8 RGB. Pixel coordinates: x (= u) to the right, y (= v) down; box
+``(x, y, w, h)`` covers columns x .. x + w - 1 and rows y .. y + h - 1. `Region.box_center_px`
+and `Region.centroid_px` use continuous coordinates with pixel centres at integer + 0.5, the
+convention of `camera_model.pixels_to_plane`.
+"""
+
+import dataclasses
+from functools import cached_property
+
+import cv2
+import numpy as np
+
+# ----------------------------------------------------------------------------- Region
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Region:
+    """One candidate region: a box, its closed outline and its mask (all in image pixels)."""
+
+    box: tuple[int, int, int, int]
+    """(x, y, w, h) in pixels, w, h >= 1."""
+    contour: np.ndarray
+    """(N, 2) int32 (x, y) pixel coordinates of the closed outline (last point joins the first)."""
+    mask: np.ndarray
+    """(h, w) bool, the region's pixels inside the box."""
+
+    def __post_init__(self) -> None:
+        x, y, w, h = (int(v) for v in self.box)
+        object.__setattr__(self, "box", (x, y, w, h))
+        if w < 1 or h < 1:
+            raise ValueError(f"Region.box must have w, h >= 1, got {self.box}")
+        mask = np.asarray(self.mask, dtype=bool)
+        if mask.shape != (h, w):
+            raise ValueError(f"Region.mask must have shape (h, w) = {(h, w)}, got {mask.shape}")
+        contour = np.asarray(self.contour, dtype=np.int32).reshape(-1, 2)
+        object.__setattr__(self, "mask", mask)
+        object.__setattr__(self, "contour", contour)
+
+    @property
+    def box_center_px(self) -> tuple[float, float]:
+        """(u, v) centre of the box, continuous pixel coordinates."""
+        x, y, w, h = self.box
+        return x + w / 2.0, y + h / 2.0
+
+    @cached_property
+    def centroid_px(self) -> tuple[float, float]:
+        """(u, v) centroid of the mask (image moments), continuous pixel coordinates."""
+        m = cv2.moments(self.mask.astype(np.uint8), binaryImage=True)
+        if m["m00"] == 0:
+            return self.box_center_px
+        x, y = self.box[:2]
+        return x + m["m10"] / m["m00"] + 0.5, y + m["m01"] / m["m00"] + 0.5
+
+    @cached_property
+    def area_px(self) -> int:
+        """Number of mask pixels."""
+        return int(np.count_nonzero(self.mask))
+
+    def full_mask(self, shape: tuple[int, ...]) -> np.ndarray:
+        """(H, W) bool mask of the region in a full image of the given shape."""
+        H, W = int(shape[0]), int(shape[1])
+        out = np.zeros((H, W), dtype=bool)
+        x, y, w, h = self.box
+        x0, y0, x1, y1 = max(x, 0), max(y, 0), min(x + w, W), min(y + h, H)
+        if x1 > x0 and y1 > y0:
+            out[y0:y1, x0:x1] = self.mask[y0 - y : y1 - y, x0 - x : x1 - x]
+        return out
+
+
+# ----------------------------------------------------------------------------- configs
+
+
+@dataclasses.dataclass
+class HsvRange:
+    """One HSV threshold, OpenCV 8-bit HSV (H 0..179, S and V 0..255), bounds inclusive."""
+
+    name: str = ""
+    lower: list[int] = dataclasses.field(default_factory=lambda: [0, 0, 0])
+    upper: list[int] = dataclasses.field(default_factory=lambda: [179, 255, 255])
+
+
+def _default_hsv_ranges() -> list[HsvRange]:
+    # One band per body colour. The slab (about RGB (200, 150, 140): H ~ 5, S ~ 75) is kept out
+    # by the saturation floor; near-white highlights (S < 60) fall outside every band.
+    return [
+        HsvRange("red_low", [0, 120, 50], [7, 255, 255]),
+        HsvRange("red_high", [170, 120, 50], [179, 255, 255]),
+        HsvRange("orange", [8, 130, 50], [21, 255, 255]),
+        HsvRange("yellow", [22, 110, 50], [37, 255, 255]),
+        HsvRange("green", [38, 90, 40], [84, 255, 255]),
+        HsvRange("blue", [85, 90, 40], [135, 255, 255]),
+    ]
+
+
+@dataclasses.dataclass
+class PaperProposalConfig:
+    """The paper's pipeline (section IV-A); defaults are common OpenCV choices."""
+
+    hsv_ranges: list[HsvRange] = dataclasses.field(default_factory=_default_hsv_ranges)
+    bilateral_diameter_px: int = 9
+    bilateral_sigma_color: float = 75.0
+    bilateral_sigma_space: float = 75.0
+    canny_low: float = 50.0
+    canny_high: float = 150.0
+    min_area_fraction: float = 0.0005
+    """boxes smaller than this share of the image area are dropped (1080p: ~1000 px)."""
+    max_area_fraction: float = 0.25
+    """boxes larger than this share of the image area are dropped."""
+
+    def validate(self) -> "PaperProposalConfig":
+        _check_positive_int(self, "bilateral_diameter_px")
+        for f in ("bilateral_sigma_color", "bilateral_sigma_space", "canny_low", "canny_high"):
+            _check_positive(self, f)
+        _check_fractions(self)
+        if not self.hsv_ranges:
+            raise ValueError("PaperProposalConfig.hsv_ranges must not be empty")
+        for i, r in enumerate(self.hsv_ranges):
+            for bound in ("lower", "upper"):
+                value = getattr(r, bound)
+                if len(value) != 3 or not all(0 <= int(v) <= 255 for v in value):
+                    raise ValueError(
+                        f"PaperProposalConfig.hsv_ranges[{i}].{bound} must be 3 integers in "
+                        f"0..255 (H 0..179), got {value!r}"
+                    )
+        return self
+
+
+@dataclasses.dataclass
+class ImprovedProposalConfig:
+    """The improved pipeline (module docstring); chroma distances are in rgb/(r+g+b) units."""
+
+    work_width_px: int = 480
+    """width of the coarse working image; the scale factor is round(W / work_width_px)."""
+    min_chroma_distance: float = 0.06
+    """floor of the body threshold; the slab-to-white distance is ~0.09, colours 0.2-0.45."""
+    noise_k: float = 6.0
+    """body threshold in robust standard deviations of the slab's chroma distance."""
+    highlight_margin: float = 18.0
+    """uint8 levels a highlight must be above the fitted slab brightness."""
+    highlight_max_saturation: float = 0.55
+    """HSV saturation (0..1) above which a bright pixel is body colour, not a highlight."""
+    min_body_share: float = 0.3
+    """components with fewer body (non-highlight) pixels than this share are dropped."""
+    merge_gap_px: int = 2
+    """coarse pixels: same-colour fragments closer than this are merged."""
+    merge_max_chroma_distance: float = 0.08
+    """fragments merge only if their mean chromaticities are this close."""
+    min_area_fraction: float = 0.0005
+    max_area_fraction: float = 0.25
+    refine: bool = True
+    """re-classify the outline band at full resolution (off: upsampled coarse masks)."""
+
+    def validate(self) -> "ImprovedProposalConfig":
+        _check_positive_int(self, "work_width_px")
+        for f in ("min_chroma_distance", "noise_k", "highlight_margin"):
+            _check_positive(self, f)
+        for f in ("highlight_max_saturation", "min_body_share"):
+            v = getattr(self, f)
+            if not (np.isfinite(v) and 0.0 <= v <= 1.0):
+                raise ValueError(f"ImprovedProposalConfig.{f} must be in [0, 1], got {v!r}")
+        if not (isinstance(self.merge_gap_px, int) and self.merge_gap_px >= 0):
+            raise ValueError(
+                f"ImprovedProposalConfig.merge_gap_px must be an integer >= 0, "
+                f"got {self.merge_gap_px!r}"
+            )
+        _check_positive(self, "merge_max_chroma_distance")
+        _check_fractions(self)
+        return self
+
+
+def _check_positive(cfg, field: str) -> None:
+    v = getattr(cfg, field)
+    if not (isinstance(v, (int, float)) and np.isfinite(v) and v > 0):
+        raise ValueError(f"{type(cfg).__name__}.{field} must be a finite number > 0, got {v!r}")
+
+
+def _check_positive_int(cfg, field: str) -> None:
+    v = getattr(cfg, field)
+    if not (isinstance(v, int) and v >= 1):
+        raise ValueError(f"{type(cfg).__name__}.{field} must be an integer >= 1, got {v!r}")
+
+
+def _check_fractions(cfg) -> None:
+    lo, hi = cfg.min_area_fraction, cfg.max_area_fraction
+    if not (0.0 <= lo < hi <= 1.0):
+        raise ValueError(
+            f"{type(cfg).__name__}: need 0 <= min_area_fraction < max_area_fraction <= 1, "
+            f"got {lo!r}, {hi!r}"
+        )
+
+
+# ----------------------------------------------------------------------------- entry point
+
+METHODS = ("paper", "improved")
+
+
+def validate_image(image_rgb: np.ndarray, *, name: str = "image_rgb") -> np.ndarray:
+    """Checks for an (H, W, 3) uint8 array; returns it (as a C-contiguous array)."""
+    if not isinstance(image_rgb, np.ndarray):
+        raise TypeError(f"{name} must be a numpy array, got {type(image_rgb).__name__}")
+    if image_rgb.dtype != np.uint8:
+        raise TypeError(f"{name} must have dtype uint8 (RGB 0..255), got {image_rgb.dtype}")
+    if image_rgb.ndim != 3 or image_rgb.shape[2] != 3:
+        raise ValueError(f"{name} must have shape (H, W, 3) (RGB), got {image_rgb.shape}")
+    return np.ascontiguousarray(image_rgb)
+
+
+def propose_regions(
+    image_rgb: np.ndarray,
+    *,
+    method: str = "improved",
+    config: PaperProposalConfig | ImprovedProposalConfig | None = None,
+) -> list[Region]:
+    """Candidate regions of an (H, W, 3) uint8 RGB image, sorted by box (y, x).
+
+    An empty or featureless image gives no regions. Raises TypeError / ValueError for a wrong
+    dtype or shape, an unknown method, or a config of the other method's type.
+    """
+    image_rgb = validate_image(image_rgb)
+    if method not in METHODS:
+        raise ValueError(f"propose_regions: method must be one of {METHODS}, got {method!r}")
+    expected = PaperProposalConfig if method == "paper" else ImprovedProposalConfig
+    if config is None:
+        config = expected()
+    elif not isinstance(config, expected):
+        raise TypeError(
+            f"propose_regions: method {method!r} takes a {expected.__name__}, "
+            f"got {type(config).__name__}"
+        )
+    config.validate()
+    H, W = image_rgb.shape[:2]
+    if H < 4 or W < 4:
+        return []
+    regions = _paper(image_rgb, config) if method == "paper" else _improved(image_rgb, config)
+    return sorted(regions, key=lambda r: (r.box[1], r.box[0]))
+
+
+def _region_from_mask(mask: np.ndarray, offset: tuple[int, int]) -> Region | None:
+    """The largest outer contour of a (cropped) mask, holes filled, as a Region."""
+    contours, _ = cv2.findContours(mask.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+    if not contours:
+        return None
+    contour = max(contours, key=cv2.contourArea)
+    return _region_from_contour(contour.reshape(-1, 2), offset)
+
+
+def _region_from_contour(contour: np.ndarray, offset: tuple[int, int] = (0, 0)) -> Region:
+    x, y, w, h = cv2.boundingRect(contour.reshape(-1, 1, 2).astype(np.int32))
+    filled = np.zeros((h, w), np.uint8)
+    cv2.drawContours(filled, [contour.reshape(-1, 1, 2) - np.array([x, y])], -1, 1, cv2.FILLED)
+    ox, oy = offset
+    return Region(
+        box=(x + ox, y + oy, w, h),
+        contour=contour.reshape(-1, 2) + np.array([ox, oy]),
+        mask=filled.astype(bool),
+    )
+
+
+# ----------------------------------------------------------------------------- paper
+
+
+def _paper(image_rgb: np.ndarray, cfg: PaperProposalConfig) -> list[Region]:
+    H, W = image_rgb.shape[:2]
+    hsv = cv2.cvtColor(image_rgb, cv2.COLOR_RGB2HSV)
+    candidates: list[Region] = []
+    for r in cfg.hsv_ranges:
+        thresholded = cv2.inRange(hsv, np.array(r.lower, np.uint8), np.array(r.upper, np.uint8))
+        if not thresholded.any():
+            continue
+        smooth = cv2.bilateralFilter(
+            thresholded,
+            cfg.bilateral_diameter_px,
+            cfg.bilateral_sigma_color,
+            cfg.bilateral_sigma_space,
+        )
+        edges = cv2.Canny(smooth, cfg.canny_low, cfg.canny_high)
+        contours, hierarchy = cv2.findContours(edges, cv2.RETR_CCOMP, cv2.CHAIN_APPROX_NONE)
+        if hierarchy is None:
+            continue
+        for contour, (_, _, first_child, parent) in zip(contours, hierarchy[0], strict=True):
+            # A closed edge curve encloses a hole: an outer contour with a child. An open curve
+            # (a body cut by the image border, a broken edge) has none and is not a candidate.
+            if parent == -1 and first_child != -1:
+                candidates.append(_region_from_contour(contour.reshape(-1, 2)))
+    return _prune(candidates, H * W, cfg.min_area_fraction, cfg.max_area_fraction)
+
+
+def _prune(regions: list[Region], image_area: int, lo: float, hi: float) -> list[Region]:
+    """Size pruning, then containment: drop a box inside another box (identical: keep one)."""
+    sized = [r for r in regions if lo * image_area <= r.box[2] * r.box[3] <= hi * image_area]
+    sized.sort(key=lambda r: -r.box[2] * r.box[3])
+    kept: list[Region] = []
+    for r in sized:
+        x, y, w, h = r.box
+        inside = any(
+            x >= k.box[0]
+            and y >= k.box[1]
+            and x + w <= k.box[0] + k.box[2]
+            and y + h <= k.box[1] + k.box[3]
+            for k in kept
+        )
+        if not inside:
+            kept.append(r)
+    return kept
+
+
+# ----------------------------------------------------------------------------- improved
+
+
+@dataclasses.dataclass
+class _Background:
+    chroma: np.ndarray  # (3,) slab chromaticity
+    value_coeffs: np.ndarray  # (6,) quadratic surface of the slab's HSV value over (x/W, y/H)
+    threshold: float  # chroma distance above which a pixel is body colour
+
+
+def _quad_basis(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    return np.stack([np.ones_like(x), x, y, x * x, x * y, y * y], axis=-1)
+
+
+def _value_grid(coeffs: np.ndarray, h: int, w: int) -> np.ndarray:
+    """(h, w) float32 quadratic surface at the pixel centres of an h x w grid (x, y in 0..1)."""
+    c = [float(v) for v in coeffs]
+    x = ((np.arange(w) + 0.5) / w).astype(np.float32)
+    y = ((np.arange(h) + 0.5) / h).astype(np.float32)
+    row = c[0] + c[1] * x + c[3] * x * x
+    col = c[2] * y + c[5] * y * y
+    grid = np.multiply.outer(c[4] * y, x)
+    grid += row[None, :]
+    grid += col[:, None]
+    return grid
+
+
+def _estimate_background(small: np.ndarray, cfg: ImprovedProposalConfig) -> _Background:
+    """Slab chromaticity (median), body threshold, and brightness surface from ~5000 samples."""
+    h, w = small.shape[:2]
+    step = max(1, int(np.sqrt(h * w / 5000)))
+    sample = small[step // 2 :: step, step // 2 :: step]
+    ys, xs = np.mgrid[step // 2 : h : step, step // 2 : w : step]
+    r, g, b = (sample[..., i].reshape(-1).astype(np.float32) for i in range(3))
+    inv_total = 1.0 / (r + g + b + 1.0)
+    cr, cg, cb = r * inv_total, g * inv_total, b * inv_total
+    bg_chroma = np.array([np.median(cr), np.median(cg), np.median(cb)])
+    d = np.sqrt((cr - bg_chroma[0]) ** 2 + (cg - bg_chroma[1]) ** 2 + (cb - bg_chroma[2]) ** 2)
+    sigma = 1.4826 * float(np.median(np.abs(d - np.median(d))))
+    threshold = max(cfg.min_chroma_distance, cfg.noise_k * sigma)
+    # Slab brightness: least-squares quadratic of the HSV value over slab-coloured samples.
+    value = np.maximum(np.maximum(r, g), b).astype(np.float64)
+    slab = d <= threshold
+    if np.count_nonzero(slab) >= 12:
+        A = _quad_basis((xs.reshape(-1)[slab] + 0.5) / w, (ys.reshape(-1)[slab] + 0.5) / h)
+        coeffs = np.linalg.solve(A.T @ A + 1e-9 * np.eye(6), A.T @ value[slab])
+    else:
+        coeffs = np.array([float(np.median(value)), 0, 0, 0, 0, 0])
+    return _Background(chroma=bg_chroma, value_coeffs=coeffs, threshold=threshold)
+
+
+def _classify(
+    rgb: np.ndarray, bright_level: np.ndarray, bg: _Background, cfg: ImprovedProposalConfig
+) -> tuple[np.ndarray, np.ndarray]:
+    """(body, highlight) bool arrays for pixels rgb (..., 3); bright_level (...) is the slab's
+    fitted value there plus highlight_margin.
+
+    body: chroma distance ``|rgb / T - c_slab| > threshold`` with ``T = r + g + b + 1``,
+    evaluated without divisions as ``sum_i (x_i - c_i T)^2 > threshold^2 T^2``.
+    highlight: ``max(rgb) > slab value(x, y) + highlight_margin`` and HSV saturation
+    ``(max - min) / max <= highlight_max_saturation``.
+    """
+    r, g, b = (rgb[..., i].astype(np.float32) for i in range(3))
+    total = r + g + b
+    total += 1.0
+    c0, c1, c2 = (float(v) for v in bg.chroma)
+    e = r - c0 * total
+    d2 = e * e
+    e = g - c1 * total
+    d2 += e * e
+    e = b - c2 * total
+    d2 += e * e
+    total *= bg.threshold
+    body = d2 > total * total
+    vmax = np.maximum(np.maximum(r, g), b)
+    vmin = np.minimum(np.minimum(r, g), b)
+    highlight = (vmax > bright_level) & (vmax - vmin <= cfg.highlight_max_saturation * (vmax + 1.0))
+    return body, highlight
+
+
+def _improved(image_rgb: np.ndarray, cfg: ImprovedProposalConfig) -> list[Region]:
+    H, W = image_rgb.shape[:2]
+    f = max(1, round(W / cfg.work_width_px))
+    h, w = H // f, W // f
+    if h < 2 or w < 2:
+        f, h, w = 1, H, W
+    small = (
+        image_rgb
+        if f == 1
+        else cv2.resize(image_rgb[: h * f, : w * f], (w, h), interpolation=cv2.INTER_LINEAR)
+    )
+    bg = _estimate_background(small, cfg)
+    bright_level = _value_grid(bg.value_coeffs, h, w)
+    bright_level += cfg.highlight_margin
+    body, highlight = _classify(small, bright_level, bg, cfg)
+    body_only = body & ~highlight
+    candidate = (body | highlight).astype(np.uint8)
+    kernel = np.ones((3, 3), np.uint8)
+    candidate = cv2.morphologyEx(candidate, cv2.MORPH_OPEN, kernel)
+    candidate = cv2.morphologyEx(candidate, cv2.MORPH_CLOSE, kernel)
+    n, labels, stats, _ = cv2.connectedComponentsWithStats(candidate, connectivity=8)
+    min_area = cfg.min_area_fraction * h * w
+    comps: list[dict] = []
+    for i in range(1, n):
+        x, y, bw, bh, area = (int(v) for v in stats[i])
+        if area < 0.5 * min_area:
+            continue
+        win = np.s_[y : y + bh, x : x + bw]
+        m = labels[win] == i
+        core = m & body_only[win]
+        n_core = int(np.count_nonzero(core))
+        if n_core < cfg.min_body_share * area:
+            continue  # mostly highlight: a glint on the slab, not a body
+        mean_rgb = np.array(cv2.mean(small[win], mask=core.view(np.uint8))[:3])
+        mean_chroma = mean_rgb / (mean_rgb.sum() + 1.0)
+        comps.append({"box": (x, y, bw, bh), "labels": {i}, "chroma": mean_chroma, "n": n_core})
+    comps = _merge_fragments(comps, labels, cfg)
+    windows = []
+    for c in comps:
+        x, y, bw, bh = c["box"]
+        win = labels[y : y + bh, x : x + bw]
+        if len(c["labels"]) == 1:
+            coarse = win == next(iter(c["labels"]))
+        else:
+            coarse = np.isin(win, list(c["labels"]))
+        windows.append(_upsample_window(coarse, (x, y), f, (H, W)))
+    if cfg.refine and f > 1:
+        _refine_bands(image_rgb, windows, f, bg, bright_level, cfg)
+    regions = [r for r in (_region_from_mask(m, origin) for m, origin in windows) if r]
+    return _prune(regions, H * W, cfg.min_area_fraction, cfg.max_area_fraction)
+
+
+def _merge_fragments(comps: list[dict], labels: np.ndarray, cfg) -> list[dict]:
+    """Union of components with similar chroma whose masks come within merge_gap_px."""
+    if cfg.merge_gap_px == 0 or len(comps) < 2:
+        return comps
+    g = cfg.merge_gap_px
+    parent = list(range(len(comps)))
+
+    def find(i: int) -> int:
+        while parent[i] != i:
+            parent[i] = parent[parent[i]]
+            i = parent[i]
+        return i
+
+    kernel = np.ones((2 * g + 1, 2 * g + 1), np.uint8)
+    for i, a in enumerate(comps):
+        ax, ay, aw, ah = a["box"]
+        for j in range(i + 1, len(comps)):
+            b = comps[j]
+            bx, by, bw, bh = b["box"]
+            if ax - g > bx + bw or bx - g > ax + aw or ay - g > by + bh or by - g > ay + ah:
+                continue
+            if np.linalg.norm(a["chroma"] - b["chroma"]) > cfg.merge_max_chroma_distance:
+                continue
+            x0, y0 = max(min(ax, bx) - g, 0), max(min(ay, by) - g, 0)
+            x1 = min(max(ax + aw, bx + bw) + g, labels.shape[1])
+            y1 = min(max(ay + ah, by + bh) + g, labels.shape[0])
+            win = labels[y0:y1, x0:x1]
+            ma = cv2.dilate(np.isin(win, list(a["labels"])).astype(np.uint8), kernel)
+            mb = np.isin(win, list(b["labels"]))
+            if np.any(ma.astype(bool) & mb):
+                parent[find(j)] = find(i)
+    groups: dict[int, dict] = {}
+    for i, c in enumerate(comps):
+        root = find(i)
+        if root not in groups:
+            groups[root] = {"box": c["box"], "labels": set(c["labels"]), "n": c["n"]}
+            continue
+        gr = groups[root]
+        x0 = min(gr["box"][0], c["box"][0])
+        y0 = min(gr["box"][1], c["box"][1])
+        x1 = max(gr["box"][0] + gr["box"][2], c["box"][0] + c["box"][2])
+        y1 = max(gr["box"][1] + gr["box"][3], c["box"][1] + c["box"][3])
+        gr["box"] = (x0, y0, x1 - x0, y1 - y0)
+        gr["labels"] |= c["labels"]
+        gr["n"] += c["n"]
+    return list(groups.values())
+
+
+def _upsample_window(
+    coarse: np.ndarray, origin: tuple[int, int], f: int, shape: tuple[int, int]
+) -> tuple[np.ndarray, tuple[int, int]]:
+    """(uint8 full-resolution mask, (x0, y0)) of a coarse box-cropped mask, padded by one coarse
+    pixel and clipped to the image; the rows/columns beyond (H // f) f, (W // f) f copy the last
+    coarse row/column."""
+    H, W = shape
+    x, y = origin
+    ch, cw = coarse.shape
+    padded = np.zeros((ch + 2, cw + 2), np.uint8)
+    padded[1 : 1 + ch, 1 : 1 + cw] = coarse
+    X0, Y0 = (x - 1) * f, (y - 1) * f  # full-resolution origin of the padded window
+    up = cv2.resize(padded, ((cw + 2) * f, (ch + 2) * f), interpolation=cv2.INTER_NEAREST)
+    cx0, cy0 = max(X0, 0), max(Y0, 0)
+    cx1, cy1 = min(X0 + up.shape[1], W), min(Y0 + up.shape[0], H)
+    if x + cw >= W // f:
+        cx1 = W
+    if y + ch >= H // f:
+        cy1 = H
+    mask = np.zeros((cy1 - cy0, cx1 - cx0), np.uint8)
+    sub = up[cy0 - Y0 : cy1 - Y0, cx0 - X0 : cx1 - X0]
+    mask[: sub.shape[0], : sub.shape[1]] = sub
+    if sub.shape[1] < mask.shape[1]:
+        mask[: sub.shape[0], sub.shape[1] :] = sub[:, -1:]
+    if sub.shape[0] < mask.shape[0]:
+        mask[sub.shape[0] :, :] = mask[sub.shape[0] - 1 : sub.shape[0], :]
+    return mask, (cx0, cy0)
+
+
+def _refine_bands(
+    image_rgb: np.ndarray,
+    windows: list[tuple[np.ndarray, tuple[int, int]]],
+    f: int,
+    bg: _Background,
+    bright_level: np.ndarray,
+    cfg: ImprovedProposalConfig,
+) -> None:
+    """Re-classifies, at full resolution and in place, the band of +-f pixels around each
+    window's coarse outline (all windows' band pixels in one vectorised pass)."""
+    W = image_rgb.shape[1]
+    kernel = np.ones((2 * f + 1, 2 * f + 1), np.uint8)
+    open_kernel = np.ones((3, 3), np.uint8)
+    inners, points = [], []
+    for mask, (x0, y0) in windows:
+        outer = cv2.dilate(mask, kernel)
+        inner = cv2.erode(mask, kernel, borderType=cv2.BORDER_REPLICATE)
+        nz = cv2.findNonZero(cv2.subtract(outer, inner))
+        inners.append(inner)
+        points.append(
+            np.empty((0, 2), np.int32) if nz is None else nz.reshape(-1, 2) + np.array([x0, y0])
+        )
+    counts = [len(p) for p in points]
+    if sum(counts) == 0:
+        return
+    allp = np.concatenate(points)
+    pixels = np.take(image_rgb.reshape(-1, 3), allp[:, 1] * W + allp[:, 0], axis=0)
+    h, w = bright_level.shape
+    # The slab brightness is smooth: its value at the enclosing coarse pixel is enough.
+    coarse_index = np.minimum(allp[:, 1] // f, h - 1) * w + np.minimum(allp[:, 0] // f, w - 1)
+    body, highlight = _classify(pixels, np.take(bright_level, coarse_index), bg, cfg)
+    keep = body | highlight
+    start = 0
+    for i, ((_, (x0, y0)), inner, n) in enumerate(zip(windows, inners, counts, strict=True)):
+        sel = keep[start : start + n]
+        p = allp[start : start + n][sel]
+        start += n
+        inner[p[:, 1] - y0, p[:, 0] - x0] = 1
+        windows[i] = (cv2.morphologyEx(inner, cv2.MORPH_OPEN, open_kernel), (x0, y0))

@@ -1,0 +1,246 @@
+import cv2
+import numpy as np
+import pytest
+
+from dwellcam.analysis.proposals import (
+    HsvRange,
+    ImprovedProposalConfig,
+    PaperProposalConfig,
+    Region,
+    propose_regions,
+)
+from dwellcam.analysis.synthetic import SyntheticBody, SyntheticScene, render
+
+W, H = 960, 540  # half of the rig's 1920x1080, same field of view: 1 mm ~ 38 px x 34 px
+
+
+def mask_box(mask):
+    ys, xs = np.nonzero(mask)
+    return xs.min(), ys.min(), xs.max() - xs.min() + 1, ys.max() - ys.min() + 1
+
+
+def box_iou(a, b):
+    ax, ay, aw, ah = a
+    bx, by, bw, bh = b
+    iw = max(0, min(ax + aw, bx + bw) - max(ax, bx))
+    ih = max(0, min(ay + ah, by + bh) - max(ay, by))
+    inter = iw * ih
+    return inter / (aw * ah + bw * bh - inter)
+
+
+def share_inside(mask, box):
+    x, y, w, h = box
+    return mask[y : y + h, x : x + w].sum() / mask.sum()
+
+
+def overlapping(regions, mask, min_share=0.05):
+    return [r for r in regions if share_inside(mask, r.box) >= min_share]
+
+
+def slab_image(seed=0, shape=(H, W)):
+    rng = np.random.default_rng(seed)
+    image = np.empty((*shape, 3), np.float32)
+    image[:] = (200, 150, 140)
+    image += rng.normal(0, 3, image.shape)
+    return np.clip(image, 0, 255).astype(np.uint8)
+
+
+def streaked_blue_disc(*, noise=3.0, seed=1):
+    """The paper's failure mode (figure 10): a white specular streak across a blue disc,
+    drawn with OpenCV on a noisy slab."""
+    image = slab_image(seed).astype(np.float32)
+    mask = np.zeros((H, W), np.uint8)
+    centre, radius = (400, 270), 75
+    cv2.circle(mask, centre, radius, 255, -1)
+    image[mask > 0] = (35, 70, 190)
+    streak = np.zeros((H, W), np.uint8)
+    cv2.line(streak, (300, 420), (500, 120), 255, 14)
+    streak = cv2.GaussianBlur(streak.astype(np.float32) / 255, (0, 0), 3)[..., None]
+    streak = np.clip(1.5 * streak, 0, 1) * (mask[..., None] > 0)
+    image = image * (1 - streak) + 255 * streak
+    image += np.random.default_rng(seed).normal(0, noise, image.shape)
+    return np.clip(image, 0, 255).astype(np.uint8), mask > 0
+
+
+# ----------------------------------------------------------------------------- the failure mode
+
+
+def test_paper_method_splits_a_streaked_disc_into_two_boxes():
+    image, mask = streaked_blue_disc()
+    regions = propose_regions(image, method="paper")
+    parts = overlapping(regions, mask)
+    assert len(parts) == 2
+    # Each box holds a real share of the disc and neither holds the whole disc.
+    shares = sorted(share_inside(mask, r.box) for r in parts)
+    assert shares[0] > 0.2
+    assert shares[1] < 0.9
+
+
+def test_improved_method_keeps_a_streaked_disc_in_one_tight_box():
+    image, mask = streaked_blue_disc()
+    regions = propose_regions(image)  # improved is the default
+    assert len(regions) == 1
+    region = regions[0]
+    assert share_inside(mask, region.box) >= 0.99
+    assert box_iou(region.box, mask_box(mask)) >= 0.95
+    full = region.full_mask(image.shape)
+    assert (full & mask).sum() / (full | mask).sum() >= 0.95  # the mask covers the streak too
+    cx, cy = region.centroid_px
+    assert cx == pytest.approx(400.5, abs=1.5) and cy == pytest.approx(270.5, abs=1.5)
+
+
+def test_paper_method_finds_a_plain_disc():
+    image = slab_image().astype(np.float32)
+    cv2.circle(image, (300, 200), 60, (215, 190, 35), -1)
+    image = np.clip(image, 0, 255).astype(np.uint8)
+    mask = np.zeros((H, W), np.uint8)
+    cv2.circle(mask, (300, 200), 60, 1, -1)
+    regions = propose_regions(image, method="paper")
+    assert len(regions) == 1
+    assert box_iou(regions[0].box, mask_box(mask > 0)) >= 0.9
+
+
+# ----------------------------------------------------------------------------- multi-body scenes
+
+
+def multi_body_scene(**kwargs):
+    bodies = (
+        SyntheticBody("disc", "blue", (-8.0, -4.0), (4.0, 4.0), highlight="streak"),
+        SyntheticBody("disc", "yellow", (-1.0, -4.5), (3.2, 3.2)),
+        SyntheticBody(
+            "rectangle", "orange", (6.0, -3.0), (3.0, 5.0), angle_deg=30, highlight="streak"
+        ),
+        SyntheticBody("rectangle", "blue", (-6.5, 3.5), (3.0, 5.0), angle_deg=80),
+        SyntheticBody("disc", "red", (1.0, 3.5), (4.5, 4.5), highlight="spot"),
+        SyntheticBody("disc", "green", (7.5, 4.5), (3.5, 3.5)),
+        SyntheticBody("disc", "yellow", (11.8, -6.5), (4.0, 4.0)),  # cut by the image border
+    )
+    return SyntheticScene(bodies=bodies, width_px=W, height_px=H, **kwargs)
+
+
+@pytest.mark.parametrize(
+    "scene_kwargs",
+    [
+        {},
+        {"gain": (1.15, 1.0, 0.85), "noise_sigma": 5.0, "seed": 3},  # white balance + more noise
+        {"gain": (0.8, 0.8, 0.8), "vignette": 0.25, "seed": 4},  # darker, stronger fall-off
+    ],
+)
+def test_improved_method_finds_every_body_with_tight_boxes(scene_kwargs):
+    image, masks = render(multi_body_scene(**scene_kwargs))
+    regions = propose_regions(image)
+    assert len(regions) == len(masks)
+    for mask in masks:
+        parts = overlapping(regions, mask)
+        assert len(parts) == 1
+        assert share_inside(mask, parts[0].box) >= 0.99
+        assert box_iou(parts[0].box, mask_box(mask)) >= 0.93
+
+
+def test_paper_method_is_less_accurate_on_the_same_scene():
+    image, masks = render(multi_body_scene())
+    regions = propose_regions(image, method="paper")
+    well_boxed = 0
+    for mask in masks:
+        parts = overlapping(regions, mask)
+        if len(parts) == 1 and share_inside(mask, parts[0].box) >= 0.98:
+            well_boxed += 1
+    # The streaked bodies split and the body cut by the border has no closed contour.
+    assert well_boxed <= len(masks) - 3
+
+
+def test_a_glint_on_the_slab_is_not_a_region():
+    image = slab_image()
+    cv2.circle(image, (600, 300), 25, (255, 255, 255), -1)
+    assert propose_regions(image) == []
+
+
+def test_two_fragments_of_one_colour_merge_but_separate_bodies_do_not():
+    image = slab_image().astype(np.float32)
+    # One body cut by a thin slab-coloured crack (1 px at the coarse scale): merged.
+    cv2.rectangle(image, (200, 200), (320, 300), (35, 70, 190), -1)
+    cv2.line(image, (260, 195), (260, 305), (200, 150, 140), 2)
+    # Two bodies of the same colour 30 px (0.8 mm) apart: kept apart.
+    cv2.circle(image, (600, 250), 50, (35, 70, 190), -1)
+    cv2.circle(image, (730, 250), 50, (35, 70, 190), -1)
+    regions = propose_regions(np.clip(image, 0, 255).astype(np.uint8))
+    boxes = sorted(r.box for r in regions)
+    assert len(boxes) == 3
+    assert box_iou(boxes[0], (200, 200, 121, 101)) >= 0.9
+
+
+# ----------------------------------------------------------------------------- Region
+
+
+def test_region_properties():
+    mask = np.zeros((4, 6), bool)
+    mask[1:3, 2:6] = True  # 2 rows x 4 columns
+    region = Region(box=(10, 20, 6, 4), contour=np.array([[12, 21], [15, 21], [15, 22]]), mask=mask)
+    assert region.box_center_px == (13.0, 22.0)
+    assert region.centroid_px == pytest.approx((10 + 3.5 + 0.5, 20 + 1.5 + 0.5))
+    assert region.area_px == 8
+    full = region.full_mask((30, 40))
+    assert full.sum() == 8 and full[21:23, 12:16].all()
+    clipped = region.full_mask((22, 14))  # the image ends inside the box
+    assert clipped.sum() == 2 and clipped[21, 12:14].all()  # row 21, columns 12-13
+    with pytest.raises(ValueError, match="shape"):
+        Region(box=(0, 0, 3, 3), contour=np.zeros((1, 2)), mask=np.zeros((2, 3), bool))
+
+
+def test_returned_regions_are_consistent():
+    image, _ = render(multi_body_scene())
+    for method in ("paper", "improved"):
+        for r in propose_regions(image, method=method):
+            x, y, w, h = r.box
+            assert r.mask.shape == (h, w) and r.mask.dtype == bool
+            assert r.contour.ndim == 2 and r.contour.shape[1] == 2
+            assert r.contour[:, 0].min() == x and r.contour[:, 0].max() == x + w - 1
+            assert r.contour[:, 1].min() == y and r.contour[:, 1].max() == y + h - 1
+            assert x >= 0 and y >= 0 and x + w <= W and y + h <= H
+
+
+# ----------------------------------------------------------------------------- bad inputs
+
+
+@pytest.mark.parametrize("method", ["paper", "improved"])
+def test_empty_and_featureless_images_give_no_regions(method):
+    assert propose_regions(np.zeros((0, 0, 3), np.uint8), method=method) == []
+    assert propose_regions(np.zeros((3, 2, 3), np.uint8), method=method) == []
+    uniform = np.full((120, 200, 3), (200, 150, 140), np.uint8)
+    assert propose_regions(uniform, method=method) == []
+    blue = np.full((120, 200, 3), (35, 70, 190), np.uint8)
+    assert propose_regions(blue, method=method) == []
+    assert propose_regions(slab_image(shape=(120, 200)), method=method) == []
+
+
+def test_wrong_inputs_raise_clear_errors():
+    with pytest.raises(TypeError, match="uint8"):
+        propose_regions(np.zeros((10, 10, 3), np.float32))
+    with pytest.raises(ValueError, match=r"\(H, W, 3\)"):
+        propose_regions(np.zeros((10, 10), np.uint8))
+    with pytest.raises(ValueError, match=r"\(H, W, 3\)"):
+        propose_regions(np.zeros((10, 10, 4), np.uint8))
+    with pytest.raises(TypeError, match="numpy array"):
+        propose_regions([[1, 2, 3]])
+    with pytest.raises(ValueError, match="method"):
+        propose_regions(np.zeros((10, 10, 3), np.uint8), method="rpn")
+    with pytest.raises(TypeError, match="ImprovedProposalConfig"):
+        propose_regions(np.zeros((10, 10, 3), np.uint8), config=PaperProposalConfig())
+    with pytest.raises(ValueError, match="work_width_px"):
+        propose_regions(
+            np.zeros((10, 10, 3), np.uint8), config=ImprovedProposalConfig(work_width_px=0)
+        )
+    bad = PaperProposalConfig(hsv_ranges=[HsvRange("x", [0, 0], [1, 2, 3])])
+    with pytest.raises(ValueError, match=r"hsv_ranges\[0\]\.lower"):
+        propose_regions(np.zeros((10, 10, 3), np.uint8), method="paper", config=bad)
+
+
+def test_configs_round_trip_through_yaml(tmp_path):
+    from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
+
+    for config in (PaperProposalConfig(canny_low=40.0), ImprovedProposalConfig(noise_k=5.0)):
+        path = tmp_path / "config.yaml"
+        path.write_text(yaml_dump_typed(config))
+        loaded = yaml_load_typed(schema=type(config), filename=str(path))
+        assert loaded == config
+        loaded.validate()
