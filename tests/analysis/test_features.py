@@ -1,0 +1,143 @@
+import math
+
+import cv2
+import numpy as np
+import pytest
+
+from dwellcam.analysis.features import (
+    feature_names,
+    polygon_angles_deg,
+    region_features,
+)
+from dwellcam.analysis.proposals import Region
+
+
+def region_of(mask):
+    contours, _ = cv2.findContours(mask.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+    c = max(contours, key=cv2.contourArea).reshape(-1, 2)
+    x, y, w, h = cv2.boundingRect(c)
+    return Region(box=(x, y, w, h), contour=c, mask=mask[y : y + h, x : x + w])
+
+
+def scene(shape_fn, colour=(35, 70, 190), size=(300, 400)):
+    image = np.full((*size, 3), (200, 150, 140), np.uint8)
+    mask = np.zeros(size, np.uint8)
+    shape_fn(mask)
+    image[mask > 0] = colour
+    return image, mask > 0
+
+
+def disc(mask):
+    cv2.circle(mask, (200, 150), 80, 1, -1)
+
+
+def rectangle(mask):
+    cv2.rectangle(mask, (100, 90), (259, 189), 1, -1)  # 160 x 100 px
+
+
+def features(image, mask, feature_set="extended"):
+    values = region_features(image, [region_of(mask)], feature_set=feature_set)
+    return dict(zip(feature_names(feature_set), values[0], strict=True))
+
+
+def test_feature_names_and_shapes():
+    assert feature_names("paper") == (
+        "area_px",
+        "perimeter_px",
+        "height_width_ratio",
+        "mean_angle_deg",
+        "red_px",
+        "green_px",
+        "blue_px",
+    )
+    extended = feature_names("extended")
+    assert extended[:7] == feature_names("paper") and len(set(extended)) == len(extended)
+    image, mask = scene(disc)
+    assert region_features(image, [], feature_set="extended").shape == (0, len(extended))
+    assert region_features(image, [region_of(mask)] * 3).shape == (3, 7)
+    with pytest.raises(ValueError, match="feature_set"):
+        feature_names("deep")
+
+
+def test_rectangle_paper_features():
+    image, mask = scene(rectangle)
+    f = features(image, mask, "paper")
+    assert f["area_px"] == pytest.approx(159 * 99)  # contour through the outer pixel centres
+    assert f["perimeter_px"] == pytest.approx(2 * (159 + 99))
+    assert f["height_width_ratio"] == pytest.approx(100 / 160)
+    assert f["mean_angle_deg"] == pytest.approx(90.0)
+    # The box is exactly the blue rectangle: all its pixels are blue-dominated.
+    assert (f["red_px"], f["green_px"], f["blue_px"]) == (0, 0, 160 * 100)
+
+
+def test_rotated_rectangle_angles_are_about_90_degrees():
+    def rotated(mask):
+        pts = cv2.boxPoints(((200, 150), (180, 110), 30.0))
+        cv2.fillPoly(mask, [np.round(pts).astype(np.int32)], 1)
+
+    image, mask = scene(rotated)
+    f = features(image, mask)
+    assert f["n_vertices"] == 4
+    assert f["mean_angle_deg"] == pytest.approx(90.0, abs=2.0)
+    assert f["elongation"] == pytest.approx(110 / 180, abs=0.03)
+
+
+def test_disc_shape_features():
+    image, mask = scene(disc)
+    f = features(image, mask)
+    assert f["circularity"] == pytest.approx(1.0, abs=0.03)
+    assert f["solidity"] == pytest.approx(1.0, abs=0.02)
+    assert f["extent"] == pytest.approx(math.pi / 4, abs=0.02)
+    assert f["elongation"] == pytest.approx(1.0, abs=0.03)
+    # epsilon = 0.005 perimeter: about 12-13 vertices, mean angle (n - 2) 180 / n.
+    assert 10 <= f["n_vertices"] <= 16
+    n = f["n_vertices"]
+    assert f["mean_angle_deg"] == pytest.approx((n - 2) * 180 / n, abs=1.0)
+    # Hu's first invariant of a disc: 1 / (2 pi) -> -log10 = 0.798.
+    assert f["hu_1"] == pytest.approx(-math.log10(1 / (2 * math.pi)), abs=0.01)
+    # The box holds the blue disc and slab (red-dominated) corners.
+    assert f["blue_px"] == pytest.approx(mask.sum(), rel=1e-9)
+    assert f["red_px"] == pytest.approx(161 * 161 - mask.sum(), rel=1e-9)
+    assert f["green_px"] == 0
+
+
+def test_rectangle_is_less_circular_than_a_disc():
+    assert features(*scene(rectangle))["circularity"] < features(*scene(disc))["circularity"] - 0.15
+
+
+def test_colour_features():
+    image, mask = scene(disc, colour=(215, 190, 35))  # yellow: hue ~ 52 deg
+    f = features(image, mask)
+    hue = math.degrees(math.atan2(f["hue_sin"], f["hue_cos"]))
+    assert hue == pytest.approx(52.0, abs=2.0)
+    assert f["hue_01"] == pytest.approx(1.0)  # 30..60 deg bin, whole mask
+    assert f["red_share"] == pytest.approx(1.0) and f["blue_share"] == 0.0
+    assert f["mean_saturation"] == pytest.approx((215 - 35) / 215, abs=0.01)
+    assert f["highlight_share"] == 0.0
+    green_image, green_mask = scene(disc, colour=(40, 150, 60))
+    g = features(green_image, green_mask)
+    assert g["green_share"] == pytest.approx(1.0) and g["green_px"] == pytest.approx(mask.sum())
+
+
+def test_highlight_share():
+    image, mask = scene(disc)
+    image[140:160, :] = 255  # a white streak across the disc
+    f = features(image, mask)
+    expected = mask[140:160].sum() / mask.sum()
+    assert f["highlight_share"] == pytest.approx(expected, rel=1e-9)
+
+
+def test_polygon_angles():
+    square = np.array([[0, 0], [2, 0], [2, 2], [0, 2]])
+    np.testing.assert_allclose(polygon_angles_deg(square), [90, 90, 90, 90])
+    triangle = np.array([[0, 0], [1, 0], [0.5, math.sqrt(3) / 2]])
+    np.testing.assert_allclose(polygon_angles_deg(triangle), [60, 60, 60])
+    assert polygon_angles_deg(np.array([[0, 0], [1, 1]])).size == 0
+
+
+def test_bad_inputs():
+    image, mask = scene(disc)
+    with pytest.raises(TypeError, match="uint8"):
+        region_features(image.astype(float), [region_of(mask)])
+    with pytest.raises(TypeError, match=r"regions\[0\]"):
+        region_features(image, [(0, 0, 5, 5)])
