@@ -12,24 +12,33 @@ Two methods return the same `Region` objects (box, closed contour, mask):
     edge curve and is lost (the paper keeps closed contours only).
 
 ``improved`` (default)
-    1. Works at reduced resolution (about 480 px wide, an integer factor of the frame) and
-       estimates the slab from the frame itself: its chromaticity ``rgb / (r + g + b)`` (median,
-       so white balance and gain changes do not matter) and its brightness as a quadratic
-       surface over the image (the light sits at the lens, so the slab darkens outwards).
-    2. A pixel belongs to a body if its chromaticity is far from the slab's (threshold: the
-       larger of ``min_chroma_distance`` and ``noise_k`` robust standard deviations of the
-       slab's chroma distance). Chromaticity is independent of brightness, so shading on the
-       rounded bodies does not matter.
-    3. Specular highlights: a pixel that is clearly brighter than the slab there (value above
-       the fitted slab surface by ``highlight_margin``) and not strongly saturated is a
-       highlight candidate. Highlight pixels join the body they touch (connected components
-       of body | highlight), so a streak that cuts a body no longer splits it; components that
-       are mostly highlight (a glint on the slab) are dropped.
-    4. Over-segmentation: components of similar mean chromaticity within ``merge_gap_px``
-       (low-resolution pixels) of each other are merged.
-    5. Refinement at full resolution: inside each box, the band of +-1 low-resolution pixel
-       around the coarse outline is re-classified at full resolution, holes are filled, and
-       the box is the tight bounding box of the refined mask.
+    1. Works at reduced resolution (about 480 px wide, an integer factor of the frame; bilinear
+       resizing averages 2x2 of every 4x4 pixels at 1080p) and estimates the slab from the
+       frame itself: its chromaticity ``rgb / (r + g + b)`` (median, so white balance and gain
+       changes do not matter) and its brightness as a quadratic surface over the image (the
+       light sits at the lens, so the slab darkens outwards).
+    2. A pixel is body colour if its chromaticity is far from the slab's (threshold: the larger
+       of ``min_chroma_distance`` and ``noise_k`` robust standard deviations of the slab's
+       chroma distance). Chromaticity ignores brightness, so shading on rounded bodies does not
+       matter. Connected body-colour pixels (not highlights) form "cores".
+    3. Specular highlights: a pixel clearly brighter than the slab there (``highlight_margin``
+       above the fitted surface) and not strongly saturated. A highlight that touches two cores
+       of similar colour joins them into one body if the union is convex
+       (``merge_min_solidity``): a streak that cuts a disc joins its halves, while a bright
+       slab patch between two separate bodies does not (their union is concave). Highlight
+       pixels belong to a body only within ``highlight_reach_px`` of the convex hull of its
+       cores, so slab glints beside a body do not stretch its box; components that are mostly
+       highlight (a glint on the slab) are not bodies.
+    4. Over-segmentation: cores of similar colour within ``merge_gap_px`` coarse pixels of each
+       other whose union is convex are merged (a crack through one body).
+    5. Refinement at full resolution: the band of +-1 coarse pixel around each coarse outline
+       is re-classified at full resolution (one vectorised pass over all bodies' bands), holes
+       are filled, and the box is the tight bounding box of the refined mask.
+
+    Limits (measured on the synthetic scenes of `dwellcam.analysis.synthetic`): with nominal
+    noise, texture and white balance every body is boxed; with strong slab texture, wide
+    streaks and strong white-balance shifts about 97 % are (a corner entirely under a streak
+    can be cut off; a thin pale fragment beside a streak can stay separate).
 
 Images are (H, W, 3) uint8 RGB. Pixel coordinates: x (= u) to the right, y (= v) down; box
 ``(x, y, w, h)`` covers columns x .. x + w - 1 and rows y .. y + h - 1. `Region.box_center_px`
@@ -172,12 +181,21 @@ class ImprovedProposalConfig:
     """uint8 levels a highlight must be above the fitted slab brightness."""
     highlight_max_saturation: float = 0.55
     """HSV saturation (0..1) above which a bright pixel is body colour, not a highlight."""
+    highlight_reach_px: int = 4
+    """coarse pixels: highlight pixels join a body up to this far outside the convex hull of
+    its body-colour pixels (a streak over a corner), no further (bright slab next to it)."""
     min_body_share: float = 0.3
     """components with fewer body (non-highlight) pixels than this share are dropped."""
     merge_gap_px: int = 2
     """coarse pixels: same-colour fragments closer than this are merged."""
     merge_max_chroma_distance: float = 0.08
     """fragments merge only if their mean chromaticities are this close."""
+    link_max_chroma_distance: float = 0.15
+    """the same for fragments a highlight joins: a thin fragment next to a streak is paler
+    (mixed with white and the slab at its rim); the solidity test guards these links."""
+    merge_min_solidity: float = 0.9
+    """...and only if their union (with the highlight between them) is this convex (pixels /
+    convex hull pixels): one body cut by a streak is ~1, two touching discs ~0.88."""
     min_area_fraction: float = 0.0005
     max_area_fraction: float = 0.25
     refine: bool = True
@@ -187,16 +205,16 @@ class ImprovedProposalConfig:
         _check_positive_int(self, "work_width_px")
         for f in ("min_chroma_distance", "noise_k", "highlight_margin"):
             _check_positive(self, f)
-        for f in ("highlight_max_saturation", "min_body_share"):
+        for f in ("highlight_max_saturation", "min_body_share", "merge_min_solidity"):
             v = getattr(self, f)
             if not (np.isfinite(v) and 0.0 <= v <= 1.0):
                 raise ValueError(f"ImprovedProposalConfig.{f} must be in [0, 1], got {v!r}")
-        if not (isinstance(self.merge_gap_px, int) and self.merge_gap_px >= 0):
-            raise ValueError(
-                f"ImprovedProposalConfig.merge_gap_px must be an integer >= 0, "
-                f"got {self.merge_gap_px!r}"
-            )
+        for f in ("merge_gap_px", "highlight_reach_px"):
+            v = getattr(self, f)
+            if not (isinstance(v, int) and v >= 0):
+                raise ValueError(f"ImprovedProposalConfig.{f} must be an integer >= 0, got {v!r}")
         _check_positive(self, "merge_max_chroma_distance")
+        _check_positive(self, "link_max_chroma_distance")
         _check_fractions(self)
         return self
 
@@ -432,49 +450,87 @@ def _improved(image_rgb: np.ndarray, cfg: ImprovedProposalConfig) -> list[Region
     bright_level = _value_grid(bg.value_coeffs, h, w)
     bright_level += cfg.highlight_margin
     body, highlight = _classify(small, bright_level, bg, cfg)
-    body_only = body & ~highlight
-    candidate = (body | highlight).astype(np.uint8)
-    kernel = np.ones((3, 3), np.uint8)
-    candidate = cv2.morphologyEx(candidate, cv2.MORPH_OPEN, kernel)
-    candidate = cv2.morphologyEx(candidate, cv2.MORPH_CLOSE, kernel)
-    n, labels, stats, _ = cv2.connectedComponentsWithStats(candidate, connectivity=8)
-    min_area = cfg.min_area_fraction * h * w
-    comps: list[dict] = []
-    for i in range(1, n):
-        x, y, bw, bh, area = (int(v) for v in stats[i])
-        if area < 0.5 * min_area:
-            continue
-        win = np.s_[y : y + bh, x : x + bw]
-        m = labels[win] == i
-        core = m & body_only[win]
-        n_core = int(np.count_nonzero(core))
-        if n_core < cfg.min_body_share * area:
-            continue  # mostly highlight: a glint on the slab, not a body
-        mean_rgb = np.array(cv2.mean(small[win], mask=core.view(np.uint8))[:3])
-        mean_chroma = mean_rgb / (mean_rgb.sum() + 1.0)
-        comps.append({"box": (x, y, bw, bh), "labels": {i}, "chroma": mean_chroma, "n": n_core})
-    comps = _merge_fragments(comps, labels, cfg)
-    windows = []
-    for c in comps:
-        x, y, bw, bh = c["box"]
-        win = labels[y : y + bh, x : x + bw]
-        if len(c["labels"]) == 1:
-            coarse = win == next(iter(c["labels"]))
-        else:
-            coarse = np.isin(win, list(c["labels"]))
-        windows.append(_upsample_window(coarse, (x, y), f, (H, W)))
+    core = cv2.morphologyEx((body & ~highlight).view(np.uint8), cv2.MORPH_OPEN, np.ones((3, 3)))
+    groups = _group_cores(small, core, highlight.view(np.uint8), cfg)
+    windows, allowed = [], []
+    for g in groups:
+        windows.append(_upsample_window(g.mask, g.origin, f, (H, W)))
+        allowed.append(_upsample_window(g.hull, g.origin, f, (H, W))[0])
     if cfg.refine and f > 1:
-        _refine_bands(image_rgb, windows, f, bg, bright_level, cfg)
+        _refine_bands(image_rgb, windows, allowed, f, bg, bright_level, cfg)
     regions = [r for r in (_region_from_mask(m, origin) for m, origin in windows) if r]
     return _prune(regions, H * W, cfg.min_area_fraction, cfg.max_area_fraction)
 
 
-def _merge_fragments(comps: list[dict], labels: np.ndarray, cfg) -> list[dict]:
-    """Union of components with similar chroma whose masks come within merge_gap_px."""
-    if cfg.merge_gap_px == 0 or len(comps) < 2:
-        return comps
-    g = cfg.merge_gap_px
-    parent = list(range(len(comps)))
+@dataclasses.dataclass
+class _Group:
+    origin: tuple[int, int]  # (x, y) of the window in coarse pixels
+    mask: np.ndarray  # uint8 coarse mask of the body in the window
+    hull: np.ndarray  # uint8 coarse mask where highlight pixels may join (hull, 1 px wider)
+
+
+def _hull_polygon(mask: np.ndarray) -> np.ndarray | None:
+    """Convex hull (points through pixel centres) of a uint8 mask's outer contours."""
+    contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+    if not contours:
+        return None
+    return cv2.convexHull(np.concatenate(contours))
+
+
+def _solidity(mask: np.ndarray) -> float:
+    """Mask pixels / pixels of its convex hull (hull polygon area + half its perimeter + 1,
+    Pick's count for a polygon through pixel centres)."""
+    hull = _hull_polygon(mask)
+    if hull is None:
+        return 0.0
+    hull_px = cv2.contourArea(hull) + cv2.arcLength(hull, True) / 2 + 1
+    return int(np.count_nonzero(mask)) / hull_px
+
+
+def _hull_mask(mask: np.ndarray, grow: int = 1) -> np.ndarray:
+    """uint8 filled convex hull of a mask, grown by `grow` pixels."""
+    out = np.zeros_like(mask)
+    hull = _hull_polygon(mask)
+    if hull is not None:
+        cv2.fillConvexPoly(out, hull, 1)
+        if grow > 0:
+            out = cv2.dilate(out, np.ones((2 * grow + 1, 2 * grow + 1), np.uint8))
+    return out
+
+
+def _group_cores(small: np.ndarray, core: np.ndarray, hl: np.ndarray, cfg) -> list[_Group]:
+    """Bodies at the coarse scale: body-colour components ("cores") joined by highlights.
+
+    Two cores of similar mean chromaticity become one body if a highlight component touches
+    both (within 2 px), or if they come within merge_gap_px of each other, and in either case
+    the union (with the highlight) is convex enough (solidity >= merge_min_solidity): a streak
+    that cuts a disc joins its halves, a bright slab patch between two bodies does not. A
+    highlight pixel joins a body only inside the convex hull of the body's cores and linking
+    highlights, so a bright slab patch next to a body does not stretch its box.
+    """
+    h, w = core.shape
+    n_core, core_lab, stats, _ = cv2.connectedComponentsWithStats(core, connectivity=8)
+    min_core = 0.25 * cfg.min_area_fraction * h * w
+    kept = [i for i in range(1, n_core) if stats[i, cv2.CC_STAT_AREA] >= max(min_core, 1)]
+    if not kept:
+        return []
+    _, hl_lab, hl_stats, _ = cv2.connectedComponentsWithStats(hl, connectivity=8)
+    # Which highlight components touch which cores (within 2 px): max-filtered core labels.
+    near = cv2.dilate(core_lab.astype(np.float32), np.ones((5, 5), np.uint8))
+    sel = (hl_lab > 0) & (near > 0)
+    codes = np.unique(hl_lab[sel].astype(np.int64) * n_core + near[sel].astype(np.int64))
+    touching: dict[int, list[int]] = {}
+    for code in codes.tolist():
+        touching.setdefault(code // n_core, []).append(code % n_core)
+    kept_set = set(kept)
+    box = {i: tuple(int(v) for v in stats[i, :4]) for i in kept}
+    chroma = {}
+    for i in kept:
+        x, y, bw, bh = box[i]
+        m = (core_lab[y : y + bh, x : x + bw] == i).view(np.uint8)
+        mean = np.array(cv2.mean(small[y : y + bh, x : x + bw], mask=m)[:3])
+        chroma[i] = mean / (mean.sum() + 1.0)
+    parent = {i: i for i in kept}
 
     def find(i: int) -> int:
         while parent[i] != i:
@@ -482,39 +538,110 @@ def _merge_fragments(comps: list[dict], labels: np.ndarray, cfg) -> list[dict]:
             i = parent[i]
         return i
 
-    kernel = np.ones((2 * g + 1, 2 * g + 1), np.uint8)
-    for i, a in enumerate(comps):
-        ax, ay, aw, ah = a["box"]
-        for j in range(i + 1, len(comps)):
-            b = comps[j]
-            bx, by, bw, bh = b["box"]
-            if ax - g > bx + bw or bx - g > ax + aw or ay - g > by + bh or by - g > ay + ah:
-                continue
-            if np.linalg.norm(a["chroma"] - b["chroma"]) > cfg.merge_max_chroma_distance:
-                continue
-            x0, y0 = max(min(ax, bx) - g, 0), max(min(ay, by) - g, 0)
-            x1 = min(max(ax + aw, bx + bw) + g, labels.shape[1])
-            y1 = min(max(ay + ah, by + bh) + g, labels.shape[0])
-            win = labels[y0:y1, x0:x1]
-            ma = cv2.dilate(np.isin(win, list(a["labels"])).astype(np.uint8), kernel)
-            mb = np.isin(win, list(b["labels"]))
-            if np.any(ma.astype(bool) & mb):
-                parent[find(j)] = find(i)
-    groups: dict[int, dict] = {}
-    for i, c in enumerate(comps):
-        root = find(i)
-        if root not in groups:
-            groups[root] = {"box": c["box"], "labels": set(c["labels"]), "n": c["n"]}
-            continue
-        gr = groups[root]
-        x0 = min(gr["box"][0], c["box"][0])
-        y0 = min(gr["box"][1], c["box"][1])
-        x1 = max(gr["box"][0] + gr["box"][2], c["box"][0] + c["box"][2])
-        y1 = max(gr["box"][1] + gr["box"][3], c["box"][1] + c["box"][3])
-        gr["box"] = (x0, y0, x1 - x0, y1 - y0)
-        gr["labels"] |= c["labels"]
-        gr["n"] += c["n"]
-    return list(groups.values())
+    def union_box(items) -> tuple[int, int, int, int]:
+        x0 = min(b[0] for b in items)
+        y0 = min(b[1] for b in items)
+        x1 = max(b[0] + b[2] for b in items)
+        y1 = max(b[1] + b[3] for b in items)
+        return x0, y0, x1 - x0, y1 - y0
+
+    def hl_bbox(k: int) -> tuple[int, int, int, int]:
+        return tuple(int(v) for v in hl_stats[k, :4])
+
+    def convex_enough(i: int, j: int, k: int | None) -> bool:
+        boxes = [box[i], box[j]] + ([hl_bbox(k)] if k is not None else [])
+        x, y, bw, bh = union_box(boxes)
+        win_core = core_lab[y : y + bh, x : x + bw]
+        m = (win_core == i) | (win_core == j)
+        if k is not None:  # the highlight's part between the cores (not slab glints beyond)
+            m |= (hl_lab[y : y + bh, x : x + bw] == k) & (_hull_mask(m.view(np.uint8)) > 0)
+        m = cv2.morphologyEx(m.view(np.uint8), cv2.MORPH_CLOSE, close_kernel)
+        return _solidity(m) >= cfg.merge_min_solidity
+
+    def similar(i: int, j: int, limit: float) -> bool:
+        return float(np.linalg.norm(chroma[i] - chroma[j])) <= limit
+
+    # Closing bridges the thin unclassified bands between a core and its highlight (pale,
+    # slab-like tones on the way from body colour to white) and cracks up to merge_gap_px.
+    gap = max(cfg.merge_gap_px, 2)
+    close_kernel = np.ones((2 * gap + 1, 2 * gap + 1), np.uint8)
+    links: list[tuple[int, int, int]] = []  # (core, core, highlight component)
+    touching_cores: dict[int, list[int]] = {}
+    for k, cores in touching.items():
+        cores = [c for c in cores if c in kept_set]
+        touching_cores[k] = cores
+        for a in range(len(cores)):
+            for b in range(a + 1, len(cores)):
+                i, j = cores[a], cores[b]
+                if (
+                    find(i) != find(j)
+                    and similar(i, j, cfg.link_max_chroma_distance)
+                    and convex_enough(i, j, k)
+                ):
+                    parent[find(j)] = find(i)
+                    links.append((i, j, k))
+    g = cfg.merge_gap_px
+    if g > 0:
+        for a in range(len(kept)):
+            for b in range(a + 1, len(kept)):
+                i, j = kept[a], kept[b]
+                bi, bj = box[i], box[j]
+                if (
+                    bi[0] - g > bj[0] + bj[2]
+                    or bj[0] - g > bi[0] + bi[2]
+                    or bi[1] - g > bj[1] + bj[3]
+                    or bj[1] - g > bi[1] + bi[3]
+                ):
+                    continue
+                if (
+                    find(i) != find(j)
+                    and similar(i, j, cfg.merge_max_chroma_distance)
+                    and convex_enough(i, j, None)
+                ):
+                    parent[find(j)] = find(i)
+    members: dict[int, list[int]] = {}
+    for i in kept:
+        members.setdefault(find(i), []).append(i)
+    linking: dict[int, set[int]] = {}
+    for i, _, k in links:
+        linking.setdefault(find(i), set()).add(k)
+    adjacent: dict[int, set[int]] = {}
+    for k, cores in touching_cores.items():
+        for c in cores:
+            adjacent.setdefault(find(c), set()).add(k)
+    groups: list[_Group] = []
+    for root, cores in members.items():
+        hls = sorted(adjacent.get(root, ()))
+        x, y, bw, bh = union_box([box[c] for c in cores] + [hl_bbox(k) for k in hls])
+        win_core = core_lab[y : y + bh, x : x + bw]
+        win_hl = hl_lab[y : y + bh, x : x + bw]
+        base = np.isin(win_core, cores)
+        n_core_px = int(np.count_nonzero(base))
+        link = sorted(linking.get(root, ()))
+        if link:
+            base |= np.isin(win_hl, link) & (_hull_mask(base.view(np.uint8)) > 0)
+        if len(cores) > 1:
+            pad = gap + 1  # close without the window edge getting in the way
+            padded = cv2.copyMakeBorder(base.view(np.uint8), pad, pad, pad, pad, 0, value=0)
+            closed = cv2.morphologyEx(padded, cv2.MORPH_CLOSE, close_kernel)
+            base = closed[pad:-pad, pad:-pad] > 0
+        hull = _hull_mask(base.view(np.uint8), grow=1 + cfg.highlight_reach_px)
+        mask = base.copy()
+        if hls:
+            mask |= np.isin(win_hl, hls) & (hull > 0)
+        if n_core_px < cfg.min_body_share * np.count_nonzero(mask):
+            continue  # mostly highlight: a glint, not a body
+        # Crop to the mask (the highlight boxes may reach beyond the hull).
+        ys, xs = np.nonzero(mask)
+        y0, y1, x0, x1 = ys.min(), ys.max() + 1, xs.min(), xs.max() + 1
+        groups.append(
+            _Group(
+                origin=(x + int(x0), y + int(y0)),
+                mask=mask[y0:y1, x0:x1].view(np.uint8),
+                hull=hull[y0:y1, x0:x1],
+            )
+        )
+    return groups
 
 
 def _upsample_window(
@@ -549,25 +676,27 @@ def _upsample_window(
 def _refine_bands(
     image_rgb: np.ndarray,
     windows: list[tuple[np.ndarray, tuple[int, int]]],
+    allowed: list[np.ndarray],
     f: int,
     bg: _Background,
     bright_level: np.ndarray,
     cfg: ImprovedProposalConfig,
 ) -> None:
     """Re-classifies, at full resolution and in place, the band of +-f pixels around each
-    window's coarse outline (all windows' band pixels in one vectorised pass)."""
+    window's coarse outline (all windows' band pixels in one vectorised pass). Highlight
+    pixels count only inside the window's ``allowed`` mask (the body's hull, widened by f)."""
     W = image_rgb.shape[1]
     kernel = np.ones((2 * f + 1, 2 * f + 1), np.uint8)
     open_kernel = np.ones((3, 3), np.uint8)
-    inners, points = [], []
-    for mask, (x0, y0) in windows:
+    inners, points, hl_ok = [], [], []
+    for (mask, (x0, y0)), allow in zip(windows, allowed, strict=True):
         outer = cv2.dilate(mask, kernel)
         inner = cv2.erode(mask, kernel, borderType=cv2.BORDER_REPLICATE)
         nz = cv2.findNonZero(cv2.subtract(outer, inner))
         inners.append(inner)
-        points.append(
-            np.empty((0, 2), np.int32) if nz is None else nz.reshape(-1, 2) + np.array([x0, y0])
-        )
+        local = np.empty((0, 2), np.int32) if nz is None else nz.reshape(-1, 2)
+        hl_ok.append(cv2.dilate(allow, kernel)[local[:, 1], local[:, 0]] > 0)
+        points.append(local + np.array([x0, y0], np.int32))
     counts = [len(p) for p in points]
     if sum(counts) == 0:
         return
@@ -577,7 +706,7 @@ def _refine_bands(
     # The slab brightness is smooth: its value at the enclosing coarse pixel is enough.
     coarse_index = np.minimum(allp[:, 1] // f, h - 1) * w + np.minimum(allp[:, 0] // f, w - 1)
     body, highlight = _classify(pixels, np.take(bright_level, coarse_index), bg, cfg)
-    keep = body | highlight
+    keep = body | (highlight & np.concatenate(hl_ok))
     start = 0
     for i, ((_, (x0, y0)), inner, n) in enumerate(zip(windows, inners, counts, strict=True)):
         sel = keep[start : start + n]
