@@ -169,6 +169,25 @@ def test_two_fragments_of_one_colour_merge_but_separate_bodies_do_not():
     assert box_iou(boxes[0], (200, 200, 121, 101)) >= 0.9
 
 
+def test_bright_slab_neither_bridges_two_bodies_nor_stretches_a_box():
+    image = slab_image().astype(np.float32)
+    bright_slab = (240, 180, 168)  # slab colour, 20 % brighter: passes the highlight test
+    cv2.circle(image, (300, 270), 60, (215, 190, 35), -1)
+    cv2.circle(image, (440, 270), 60, (215, 190, 35), -1)
+    cv2.rectangle(image, (355, 255), (385, 285), bright_slab, -1)  # touches both discs
+    cv2.rectangle(image, (700, 200), (800, 300), (35, 70, 190), -1)
+    cv2.rectangle(image, (801, 230), (840, 270), bright_slab, -1)  # beside the blue square
+    regions = propose_regions(np.clip(image, 0, 255).astype(np.uint8))
+    boxes = sorted(r.box for r in regions)
+    assert len(boxes) == 3
+    assert box_iou(boxes[0], (240, 210, 121, 121)) >= 0.9
+    assert box_iou(boxes[1], (380, 210, 121, 121)) >= 0.9
+    # The blue square's box takes in at most highlight_reach_px (4 coarse px = 8 px) plus
+    # about two coarse pixels of hull growth and refinement band of the 40 px bright patch.
+    x, y, w, h = boxes[2]
+    assert (x, y, h) == (700, 200, 101) and 101 <= w <= 101 + 8 + 8
+
+
 # ----------------------------------------------------------------------------- Region
 
 
