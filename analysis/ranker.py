@@ -46,9 +46,11 @@ import json
 import math
 import os
 import tempfile
+import warnings
 from pathlib import Path
 
 import numpy as np
+from sklearn.exceptions import ConvergenceWarning
 from sklearn.linear_model import ElasticNet, LinearRegression, Ridge
 from sklearn.model_selection import GroupShuffleSplit, ShuffleSplit
 from sklearn.pipeline import Pipeline
@@ -72,7 +74,7 @@ def paper_to_sklearn(lambda_l2: float, alpha_l1: float, n_samples: int) -> tuple
 
 
 def make_pipeline(
-    lambda_l2: float, alpha_l1: float, n_samples: int, *, max_iter: int = 100_000, tol=1e-8
+    lambda_l2: float, alpha_l1: float, n_samples: int, *, max_iter: int = 100_000, tol=1e-4
 ) -> Pipeline:
     """StandardScaler + the estimator that minimises the paper's objective (module docstring)."""
     if not (math.isfinite(lambda_l2) and lambda_l2 >= 0):
@@ -188,7 +190,11 @@ def select_hyperparameters(
     for lam in config.lambdas:
         for alp in config.alphas:
             model = make_pipeline(lam, alp, len(train), max_iter=config.max_iter)
-            model.fit(X[train], y[train])
+            with warnings.catch_warnings():
+                # A grid point that has not fully converged (tiny penalties on collinear
+                # features, e.g. area and the colour counts) is still judged by its MSE.
+                warnings.simplefilter("ignore", ConvergenceWarning)
+                model.fit(X[train], y[train])
             mse = float(np.mean((model.predict(X[hold]) - y[hold]) ** 2))
             table.append((float(lam), float(alp), mse))
     best = min(table, key=lambda row: (row[2], -row[0], -row[1]))  # ties: more regularised

@@ -106,6 +106,15 @@ def plane_points(
     )
 
 
+def centroids_px(regions, *, kind: str = "box") -> np.ndarray:
+    """(N, 2) pixel centroids (u, v) of Regions: ``"box"`` the box centre (the paper's
+    bounding-box centroid), ``"mask"`` the mask's centroid (image moments)."""
+    if kind not in ("box", "mask"):
+        raise ValueError(f"kind must be 'box' or 'mask', got {kind!r}")
+    attr = "box_center_px" if kind == "box" else "centroid_px"
+    return np.array([getattr(r, attr) for r in regions], dtype=float).reshape(-1, 2)
+
+
 def track_points(p_W0: np.ndarray, X_BP: np.ndarray) -> np.ndarray:
     """(N, T, 3) positions in W of points fixed in P that were at p_W0 (N, 3) at t = 0."""
     A = relative_motions(X_BP)
