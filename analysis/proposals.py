@@ -509,12 +509,16 @@ def _group_cores(small: np.ndarray, core: np.ndarray, hl: np.ndarray, cfg) -> li
     highlights, so a bright slab patch next to a body does not stretch its box.
     """
     h, w = core.shape
-    n_core, core_lab, stats, _ = cv2.connectedComponentsWithStats(core, connectivity=8)
+    n_core, core_lab, stats, _ = cv2.connectedComponentsWithStatsWithAlgorithm(
+        core, 8, cv2.CV_32S, cv2.CCL_GRANA
+    )
     min_core = 0.25 * cfg.min_area_fraction * h * w
     kept = [i for i in range(1, n_core) if stats[i, cv2.CC_STAT_AREA] >= max(min_core, 1)]
     if not kept:
         return []
-    _, hl_lab, hl_stats, _ = cv2.connectedComponentsWithStats(hl, connectivity=8)
+    _, hl_lab, hl_stats, _ = cv2.connectedComponentsWithStatsWithAlgorithm(
+        hl, 8, cv2.CV_32S, cv2.CCL_GRANA
+    )
     # Which highlight components touch which cores (within 2 px): max-filtered core labels.
     near = cv2.dilate(core_lab.astype(np.float32), np.ones((5, 5), np.uint8))
     sel = (hl_lab > 0) & (near > 0)
@@ -684,7 +688,7 @@ def _refine_bands(
 ) -> None:
     """Re-classifies, at full resolution and in place, the band of +-f pixels around each
     window's coarse outline (all windows' band pixels in one vectorised pass). Highlight
-    pixels count only inside the window's ``allowed`` mask (the body's hull, widened by f)."""
+    pixels count only inside the window's ``allowed`` mask (the body's grown hull)."""
     W = image_rgb.shape[1]
     kernel = np.ones((2 * f + 1, 2 * f + 1), np.uint8)
     open_kernel = np.ones((3, 3), np.uint8)
@@ -695,7 +699,7 @@ def _refine_bands(
         nz = cv2.findNonZero(cv2.subtract(outer, inner))
         inners.append(inner)
         local = np.empty((0, 2), np.int32) if nz is None else nz.reshape(-1, 2)
-        hl_ok.append(cv2.dilate(allow, kernel)[local[:, 1], local[:, 0]] > 0)
+        hl_ok.append(allow[local[:, 1], local[:, 0]] > 0)
         points.append(local + np.array([x0, y0], np.int32))
     counts = [len(p) for p in points]
     if sum(counts) == 0:
