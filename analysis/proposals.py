@@ -114,7 +114,8 @@ class Region:
 
 @dataclasses.dataclass
 class HsvRange:
-    """One HSV threshold, OpenCV 8-bit HSV (H 0..179, S and V 0..255), bounds inclusive."""
+    """One HSV threshold, OpenCV 8-bit HSV (H 0..179, S and V 0..255), bounds inclusive.
+    Ranges with the same name make one thresholded image (their union)."""
 
     name: str = ""
     lower: list[int] = dataclasses.field(default_factory=lambda: [0, 0, 0])
@@ -122,15 +123,20 @@ class HsvRange:
 
 
 def _default_hsv_ranges() -> list[HsvRange]:
-    # One band per body colour. The slab (about RGB (200, 150, 140): H ~ 5, S ~ 75) is kept out
-    # by the saturation floor; near-white highlights (S < 60) fall outside every band.
+    # One thresholded image per name (ranges with the same name are OR'ed: red wraps around
+    # H = 0), overlapping bands so a body whose hue straddles a band edge (orange next to red,
+    # under a white-balance change) is whole in one of them, plus one "saturated, any hue"
+    # image; containment pruning then drops the fragments inside the whole body's box. The
+    # slab (about RGB (200, 150, 140): H ~ 5, S ~ 75) is kept out by the saturation floors;
+    # near-white highlights (S < 60) fall outside every image, which is what splits a body.
     return [
-        HsvRange("red_low", [0, 120, 50], [7, 255, 255]),
-        HsvRange("red_high", [170, 120, 50], [179, 255, 255]),
-        HsvRange("orange", [8, 130, 50], [21, 255, 255]),
-        HsvRange("yellow", [22, 110, 50], [37, 255, 255]),
-        HsvRange("green", [38, 90, 40], [84, 255, 255]),
+        HsvRange("red", [0, 120, 50], [10, 255, 255]),
+        HsvRange("red", [165, 120, 50], [179, 255, 255]),
+        HsvRange("orange", [5, 130, 50], [25, 255, 255]),
+        HsvRange("yellow", [18, 110, 50], [40, 255, 255]),
+        HsvRange("green", [35, 90, 40], [90, 255, 255]),
         HsvRange("blue", [85, 90, 40], [135, 255, 255]),
+        HsvRange("saturated", [0, 130, 50], [179, 255, 255]),
     ]
 
 
@@ -148,9 +154,17 @@ class PaperProposalConfig:
     """boxes smaller than this share of the image area are dropped (1080p: ~1000 px)."""
     max_area_fraction: float = 0.25
     """boxes larger than this share of the image area are dropped."""
+    containment_px: int = 3
+    """a box inside another grown by this many pixels is pruned (the same body found by two
+    thresholds gives boxes a pixel or two apart)."""
 
     def validate(self) -> "PaperProposalConfig":
         _check_positive_int(self, "bilateral_diameter_px")
+        if not (isinstance(self.containment_px, int) and self.containment_px >= 0):
+            raise ValueError(
+                f"PaperProposalConfig.containment_px must be an integer >= 0, "
+                f"got {self.containment_px!r}"
+            )
         for f in ("bilateral_sigma_color", "bilateral_sigma_space", "canny_low", "canny_high"):
             _check_positive(self, f)
         _check_fractions(self)
@@ -314,8 +328,11 @@ def _paper(image_rgb: np.ndarray, cfg: PaperProposalConfig) -> list[Region]:
     H, W = image_rgb.shape[:2]
     hsv = cv2.cvtColor(image_rgb, cv2.COLOR_RGB2HSV)
     candidates: list[Region] = []
+    images: dict[str, np.ndarray] = {}
     for r in cfg.hsv_ranges:
-        thresholded = cv2.inRange(hsv, np.array(r.lower, np.uint8), np.array(r.upper, np.uint8))
+        t = cv2.inRange(hsv, np.array(r.lower, np.uint8), np.array(r.upper, np.uint8))
+        images[r.name] = cv2.bitwise_or(images[r.name], t) if r.name in images else t
+    for thresholded in images.values():
         if not thresholded.any():
             continue
         smooth = cv2.bilateralFilter(
@@ -333,21 +350,27 @@ def _paper(image_rgb: np.ndarray, cfg: PaperProposalConfig) -> list[Region]:
             # (a body cut by the image border, a broken edge) has none and is not a candidate.
             if parent == -1 and first_child != -1:
                 candidates.append(_region_from_contour(contour.reshape(-1, 2)))
-    return _prune(candidates, H * W, cfg.min_area_fraction, cfg.max_area_fraction)
+    return _prune(
+        candidates, H * W, cfg.min_area_fraction, cfg.max_area_fraction, cfg.containment_px
+    )
 
 
-def _prune(regions: list[Region], image_area: int, lo: float, hi: float) -> list[Region]:
-    """Size pruning, then containment: drop a box inside another box (identical: keep one)."""
+def _prune(
+    regions: list[Region], image_area: int, lo: float, hi: float, tolerance_px: int = 0
+) -> list[Region]:
+    """Size pruning, then containment: drop a box inside another box grown by tolerance_px
+    (largest boxes first, so of two near-identical boxes one is kept)."""
     sized = [r for r in regions if lo * image_area <= r.box[2] * r.box[3] <= hi * image_area]
     sized.sort(key=lambda r: -r.box[2] * r.box[3])
     kept: list[Region] = []
+    t = tolerance_px
     for r in sized:
         x, y, w, h = r.box
         inside = any(
-            x >= k.box[0]
-            and y >= k.box[1]
-            and x + w <= k.box[0] + k.box[2]
-            and y + h <= k.box[1] + k.box[3]
+            x >= k.box[0] - t
+            and y >= k.box[1] - t
+            and x + w <= k.box[0] + k.box[2] + t
+            and y + h <= k.box[1] + k.box[3] + t
             for k in kept
         )
         if not inside:
