@@ -156,3 +156,16 @@ def test_a_constant_feature_gets_no_weight():
     ranker = Ranker.fit(X, y, feature_names=NAMES, lambda_l2=0.1, alpha_l1=0.01)
     assert ranker.coef[0] == 0.0 and ranker.scaler_scale[0] == 1.0
     assert np.all(np.isfinite(ranker.predict(X)))
+
+
+def test_ranker_config_yaml_round_trip_and_validation(tmp_path):
+    from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
+
+    config = RankerConfig(lambdas=[0.0, 0.48], alphas=[0.0], holdout_fraction=0.25)
+    path = tmp_path / "ranker.yaml"
+    path.write_text(yaml_dump_typed(config))
+    assert yaml_load_typed(schema=RankerConfig, filename=str(path)) == config
+    with pytest.raises(ValueError, match="holdout_fraction"):
+        RankerConfig(holdout_fraction=1.0).validate()
+    with pytest.raises(ValueError, match="lambdas"):
+        RankerConfig(lambdas=[-1.0]).validate()

@@ -216,3 +216,14 @@ def test_bad_poses_raise():
             X_WC=X_WC,
             plane_height_W=H0,
         )
+
+
+def test_scoring_config_yaml_round_trip_and_validation(tmp_path):
+    from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
+
+    config = ScoringConfig(min_dwell=4.0, no_dwell="initial")
+    path = tmp_path / "scoring.yaml"
+    path.write_text(yaml_dump_typed(config))
+    assert yaml_load_typed(schema=ScoringConfig, filename=str(path)) == config
+    with pytest.raises(ValueError, match="dwell_radius"):
+        ScoringConfig(dwell_radius=-1.0).validate()
