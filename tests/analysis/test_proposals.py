@@ -103,7 +103,7 @@ def test_paper_method_finds_a_plain_disc():
 # ----------------------------------------------------------------------------- multi-body scenes
 
 
-def multi_body_scene(**kwargs):
+def multi_body_scene(width_px=W, height_px=H, **kwargs):
     bodies = (
         SyntheticBody("disc", "blue", (-8.0, -4.0), (4.0, 4.0), highlight="streak"),
         SyntheticBody("disc", "yellow", (-1.0, -4.5), (3.2, 3.2)),
@@ -115,7 +115,7 @@ def multi_body_scene(**kwargs):
         SyntheticBody("disc", "green", (7.5, 4.5), (3.5, 3.5)),
         SyntheticBody("disc", "yellow", (11.8, -6.5), (4.0, 4.0)),  # cut by the image border
     )
-    return SyntheticScene(bodies=bodies, width_px=W, height_px=H, **kwargs)
+    return SyntheticScene(bodies=bodies, width_px=width_px, height_px=height_px, **kwargs)
 
 
 @pytest.mark.parametrize(
@@ -124,6 +124,7 @@ def multi_body_scene(**kwargs):
         {},
         {"gain": (1.15, 1.0, 0.85), "noise_sigma": 5.0, "seed": 3},  # white balance + more noise
         {"gain": (0.8, 0.8, 0.8), "vignette": 0.25, "seed": 4},  # darker, stronger fall-off
+        {"width_px": 1920, "height_px": 1080, "seed": 5},  # the rig's size: coarse factor 4
     ],
 )
 def test_improved_method_finds_every_body_with_tight_boxes(scene_kwargs):
