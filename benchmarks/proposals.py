@@ -3,8 +3,10 @@
 Frames are synthetic 1920x1080 scenes (`dwellcam.analysis.synthetic`): 2-8 non-overlapping
 discs and rectangles in blue, yellow, orange, red and green, about 40 % of them with a specular
 streak or spot, bodies allowed to touch the border, random gain / white balance, noise and blur.
-Timing runs OpenCV on one thread (the goal is per core); each figure is the median over
-``repeats`` passes over all frames.
+Timing runs OpenCV on one thread (the goal is per core); ``*_median_ms`` is the median over
+``repeats`` passes over all frames, ``*_slowest_frame_median_ms`` the median time of the
+slowest frame (the one with 8 bodies). Absolute times depend on what else the machine runs;
+``speedup_improved_vs_paper`` compares the two in the same run.
 """
 
 import time
@@ -64,7 +66,9 @@ def run(*, repeats: int = 20, n_frames: int = 6, seed: int = 2024) -> dict:
             ([r.box for r in regions], masks)
             for regions, (_, masks) in zip(results[method], frames, strict=True)
         ]
+        per_frame = ms.reshape(repeats, len(frames))
         out[f"{method}_median_ms"] = float(np.median(ms))
+        out[f"{method}_slowest_frame_median_ms"] = float(np.median(per_frame, axis=0).max())
         out[f"{method}_p90_ms"] = float(np.percentile(ms, 90))
         out[f"{method}_box_accuracy"] = box_accuracy(demos)
         out[f"{method}_bodies_correct"] = int(
