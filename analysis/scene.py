@@ -1,7 +1,7 @@
 """The phantom scene: a silicone slab on the SPRK's top plate with coloured foreign bodies.
 
 A `PhantomScene` is plain data (dataclasses, YAML through Drake's ``yaml_load_typed``) that the
-digital twin renders (models/phantom.py, diagrams/scene.py) and that ground truth is computed
+digital twin renders (diagrams/phantom.py, diagrams/scene.py) and that ground truth is computed
 from (`ground_truth`, analytic, or `ground_truth_from_labels`, from Drake's label image).
 
 Frames and heights (SI units). P is the SPRK top plate (analysis/kinematics.py): the rod

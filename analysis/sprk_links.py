@@ -1,7 +1,7 @@
 """Poses of the SPRK's moving parts for drawing it: horns, rods and top plate.
 
-The digital twin's SPRK model (models/sprk.py) is kinematic: each horn turns on a revolute joint
-about its servo axis, and each rod and the top plate are free bodies posed from the measured
+The digital twin's SPRK model (analysis/sprk_sdf.py) is kinematic: each horn turns on a revolute
+joint about its servo axis, and each rod and the top plate are free bodies posed from the measured
 servo angles and the measured top-plate pose X_BP. A rod's frame R has its origin at the horn
 tip (the lower ball joint) and its z axis pointing at the platform anchor (the upper ball
 joint); the rod's geometry spans z = 0 .. rod_length. With consistent inputs (angles from IK of

@@ -40,8 +40,8 @@ from pydrake.systems.sensors import CameraInfo, RgbdSensor
 from dwellcam.analysis.camera_model import EndoscopeCamera
 from dwellcam.analysis.kinematics import StewartGeometry, inverse_kinematics
 from dwellcam.analysis.scene import Lighting, PhantomScene
-from dwellcam.models.phantom import PhantomHandles, add_phantom
-from dwellcam.models.sprk import sprk_sdf
+from dwellcam.analysis.sprk_sdf import sprk_sdf
+from dwellcam.diagrams.phantom import PhantomHandles, add_phantom
 from dwellcam.systems.sprk_scene_positions import SprkScenePositions
 
 EYES = ("left", "right")

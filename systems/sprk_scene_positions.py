@@ -1,6 +1,6 @@
 """SprkScenePositions: measured servo angles and platform pose -> the SPRK drawing's positions.
 
-The digital twin draws the SPRK with a kinematic MultibodyPlant (models/sprk.py): horns on
+The digital twin draws the SPRK with a kinematic MultibodyPlant (analysis/sprk_sdf.py): horns on
 revolute joints, rods and the top plate as free bodies, the phantom welded to the top plate.
 This system turns what the rig measures into that plant's position vector, which Drake's
 MultibodyPositionToGeometryPose turns into geometry poses; nothing is simulated.

@@ -14,8 +14,8 @@ from dwellcam.analysis.kinematics import (
 )
 from dwellcam.analysis.scene import ForeignBody, PhantomScene
 from dwellcam.analysis.sprk_links import sprk_link_poses
-from dwellcam.models.phantom import add_phantom
-from dwellcam.models.sprk import sprk_sdf
+from dwellcam.analysis.sprk_sdf import sprk_sdf
+from dwellcam.diagrams.phantom import add_phantom
 from dwellcam.systems.sprk_scene_positions import SprkScenePositions
 
 GEOMETRY = StewartGeometry.sprk()

@@ -4,8 +4,8 @@ from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import MultibodyPlant
 
 from dwellcam.analysis.kinematics import StewartGeometry
+from dwellcam.analysis.sprk_sdf import sprk_sdf
 from dwellcam.models import model_path
-from dwellcam.models.sprk import sprk_sdf
 
 
 def test_shipped_sdf_is_the_generators_output():
