@@ -124,3 +124,25 @@ def plane_to_pixels(p_W: np.ndarray, *, K: np.ndarray, X_WC: np.ndarray) -> np.n
     u = K[0, 0] * p_C[..., 0] / p_C[..., 2] + K[0, 2]
     v = K[1, 1] * p_C[..., 1] / p_C[..., 2] + K[1, 2]
     return np.stack([u, v], axis=-1)
+
+
+def frustum_segments(camera: EndoscopeCamera, X_WC: np.ndarray, *, depth: float) -> np.ndarray:
+    """(3, 16) points in W: the viewing pyramid's edges from the lens to the image corners at
+    `depth` m along the optical axis, and the rectangle there; columns 2k and 2k + 1 are one
+    segment (Meshcat's SetLineSegments takes the starts and the ends)."""
+    K = camera.intrinsics
+    corners_px = [
+        (0, 0),
+        (camera.width_px, 0),
+        (camera.width_px, camera.height_px),
+        (0, camera.height_px),
+    ]
+    R, p = X_WC[:3, :3], X_WC[:3, 3]
+    corners = []
+    for u, v in corners_px:
+        ray_C = np.array([(u - K[0, 2]) / K[0, 0], (v - K[1, 2]) / K[1, 1], 1.0])
+        corners.append(p + depth * (R @ ray_C))
+    points = []
+    for k in range(4):
+        points += [p, corners[k], corners[k], corners[(k + 1) % 4]]
+    return np.array(points).T

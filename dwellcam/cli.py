@@ -12,6 +12,7 @@ import sys
 
 SUBCOMMANDS: dict[str, str] = {
     "workspace": "reachable workspace of the SPRK, certified pan square, field-of-view table",
+    "teleop": "run a teleoperation Diagram (simulated or hardware) from a scenario file",
     "bench": "speed figures as ratios against baselines measured in the same run",
 }
 

@@ -2,7 +2,7 @@
 
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform, RollPitchYaw
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
 
 from dwellcam.analysis.clutch import ClutchConfig, ClutchState, PackedClutch
 from dwellcam.analysis.kinematics import StewartGeometry
@@ -20,9 +20,10 @@ class CameraClutch(LeafSystem):
         plus the scaled, projected clutch motion (before the WorkspaceGuard).
       engaged: (1,) 1.0 while the pedal is pressed and the master valid.
 
-    Discrete state: analysis/clutch.py's PackedClutch vector (the ClutchState and the
-    commanded offsets about home), updated every `period` s; outputs read the state, so a
-    change at the inputs shows one period later, as on a real controller.
+    A discrete system x[k+1] = step(x[k], u[k]) with the outputs read off x[k+1], so the
+    present inputs show at the outputs without a period of delay: the step is computed once
+    (a cache entry) for the outputs and stored by the periodic update every `period` s. The
+    state is analysis/clutch.py's PackedClutch vector.
     """
 
     def __init__(self, *, config: ClutchConfig, geometry: StewartGeometry, period: float):
@@ -33,30 +34,45 @@ class CameraClutch(LeafSystem):
         self._pedal = self.DeclareVectorInputPort("camera_pedal", 1)
         self._valid = self.DeclareVectorInputPort("valid", 1)
         self._state = self.DeclareDiscreteState(self._clutch.initial_vector())
-        self.DeclareAbstractOutputPort(
-            "X_BP_desired", lambda: AbstractValue.Make(RigidTransform()), self._calc_desired
+        self._next = self.DeclareCacheEntry(
+            "the clutch state after this step",
+            ValueProducer(
+                allocate=lambda: AbstractValue.Make(self._clutch.initial_vector()),
+                calc=self._calc_next,
+            ),
+            {self.all_sources_ticket()},
         )
-        self.DeclareVectorOutputPort("engaged", 1, self._calc_engaged)
+        self.DeclareAbstractOutputPort(
+            "X_BP_desired",
+            lambda: AbstractValue.Make(RigidTransform()),
+            self._calc_desired,
+            {self._next.ticket()},
+        )
+        self.DeclareVectorOutputPort("engaged", 1, self._calc_engaged, {self._next.ticket()})
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
 
-    def _update(self, context, discrete_state) -> None:
-        new = self._clutch.step(
-            context.get_discrete_state(self._state).get_value(),
-            self._X_MwM.Eval(context).GetAsMatrix4(),
-            pedal_pressed=self._pedal.Eval(context)[0] > 0.5,
-            valid=self._valid.Eval(context)[0] > 0.5,
+    def _calc_next(self, context, value) -> None:
+        value.set_value(
+            self._clutch.step(
+                context.get_discrete_state(self._state).get_value(),
+                self._X_MwM.Eval(context).GetAsMatrix4(),
+                pedal_pressed=self._pedal.Eval(context)[0] > 0.5,
+                valid=self._valid.Eval(context)[0] > 0.5,
+            )
         )
-        discrete_state.get_mutable_vector(self._state).SetFromVector(new)
+
+    def _update(self, context, discrete_state) -> None:
+        discrete_state.get_mutable_vector(self._state).SetFromVector(self._next.Eval(context))
 
     def _calc_desired(self, context, output) -> None:
-        offsets = self._clutch.offsets(context.get_discrete_state(self._state).get_value())
+        offsets = self._clutch.offsets(self._next.Eval(context))
         output.set_value(
             RigidTransform(RollPitchYaw(offsets[3:]), offsets[:3] + [0.0, 0.0, self._home])
         )
 
     def _calc_engaged(self, context, output: BasicVector) -> None:
-        output.SetAtIndex(0, context.get_discrete_state(self._state).get_value()[1])
+        output.SetAtIndex(0, self._next.Eval(context)[1])
 
     def clutch_state(self, context) -> ClutchState:
-        """The clutch's state in this system's context (for tests and logging)."""
+        """The clutch's stored state in this system's context (for tests and logging)."""
         return self._clutch.state(context.get_discrete_state(self._state).get_value())

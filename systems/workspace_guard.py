@@ -1,8 +1,9 @@
 """WorkspaceGuard: keeps every platform command in the certified workspace, under speed limits."""
 
+import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform, RollPitchYaw
-from pydrake.systems.framework import LeafSystem
+from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
 
 from dwellcam.analysis.guard import GuardConfig, WorkspaceGuardLogic
 from dwellcam.analysis.kinematics import StewartGeometry, offsets_from_pose
@@ -15,12 +16,14 @@ class WorkspaceGuard(LeafSystem):
       X_BP_desired: RigidTransform, requested pose of P in B.
     Output ports:
       X_BP_commanded: RigidTransform, inside the certified box and speed limits, always.
-      limited: (1,) 1.0 when the last request was altered (outside the box, too fast, or
-        non-finite), 0.0 when it passed unchanged.
+      limited: (1,) 1.0 when the present request is altered (outside the box, too fast, or
+        non-finite), 0.0 when it passes unchanged.
 
     Construction certifies the configured box (`certify_box`) and raises
-    UncertifiedWorkspaceError if it cannot. Discrete state: the safe offsets about home (6)
-    and the limited flag (1), updated every `period` s; it starts at home.
+    UncertifiedWorkspaceError if it cannot. Like the CameraClutch, a discrete system whose
+    outputs show the step from the stored safe offsets (state, home at start) toward the
+    present request; the periodic update stores it every `period` s, so speeds are limited
+    per period.
     """
 
     def __init__(self, *, geometry: StewartGeometry, config: GuardConfig, period: float):
@@ -32,29 +35,41 @@ class WorkspaceGuard(LeafSystem):
             "X_BP_desired", AbstractValue.Make(RigidTransform())
         )
         self._offsets = self.DeclareDiscreteState(6)
-        self._limited = self.DeclareDiscreteState(1)
-        self.DeclareAbstractOutputPort(
-            "X_BP_commanded", lambda: AbstractValue.Make(RigidTransform()), self._calc_commanded
+        self._next = self.DeclareCacheEntry(
+            "the safe offsets and limited flag after this step",
+            ValueProducer(allocate=lambda: AbstractValue.Make(np.zeros(7)), calc=self._calc_next),
+            {self.all_sources_ticket()},
         )
-        self.DeclareStateOutputPort("limited", self._limited)
+        self.DeclareAbstractOutputPort(
+            "X_BP_commanded",
+            lambda: AbstractValue.Make(RigidTransform()),
+            self._calc_commanded,
+            {self._next.ticket()},
+        )
+        self.DeclareVectorOutputPort("limited", 1, self._calc_limited, {self._next.ticket()})
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
 
     @property
     def logic(self) -> WorkspaceGuardLogic:
         return self._logic
 
-    def _update(self, context, discrete_state) -> None:
-        X = self._desired.Eval(context)
-        request = offsets_from_pose(self._geometry, X.rotation().matrix(), X.translation())
+    def _calc_next(self, context, value) -> None:
+        X = self._desired.Eval(context).GetAsMatrix4()
+        request = offsets_from_pose(self._geometry, X[:3, :3], X[:3, 3])
         previous = context.get_discrete_state(self._offsets).get_value()
         safe, limited = self._logic.step(request, previous, self._period)
-        discrete_state.get_mutable_vector(self._offsets).SetFromVector(safe)
-        discrete_state.get_mutable_vector(self._limited).SetAtIndex(0, float(limited))
+        value.set_value(np.append(safe, float(limited)))
+
+    def _update(self, context, discrete_state) -> None:
+        discrete_state.get_mutable_vector(self._offsets).SetFromVector(self._next.Eval(context)[:6])
 
     def _calc_commanded(self, context, output) -> None:
-        offsets = context.get_discrete_state(self._offsets).get_value()
+        offsets = self._next.Eval(context)
         output.set_value(
             RigidTransform(
-                RollPitchYaw(offsets[3:]), offsets[:3] + [0.0, 0.0, self._geometry.home_height]
+                RollPitchYaw(offsets[3:6]), offsets[:3] + [0.0, 0.0, self._geometry.home_height]
             )
         )
+
+    def _calc_limited(self, context, output: BasicVector) -> None:
+        output.SetAtIndex(0, self._next.Eval(context)[6])

@@ -7,7 +7,9 @@ clutch:
   enabled: [x, y]
 guard:
   half_range: [0.012, 0.012, 0.0, 0.0, 0.0, 0.0]
-platform: {}  # the simulated SPRK (the hardware alternatives come as tagged variants)
+platform: !SimulatedPlatform {}
 control_period: 0.005
 duration: .inf
 realtime_rate: 1.0
+camera: !SimulatedEndoscope {}
+scene_file: package://dwellcam/scenes/experiment3_example.yaml

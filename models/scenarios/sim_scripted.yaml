@@ -8,7 +8,9 @@ clutch:
 guard:
   half_range: [0.012, 0.012, 0.0, 0.0, 0.0, 0.0]
   max_speed: 0.05
-platform: {}  # the simulated SPRK (the hardware alternatives come as tagged variants)
+platform: !SimulatedPlatform {}
 control_period: 0.005
 duration: 8.0
 realtime_rate: 1.0
+camera: !SimulatedEndoscope {}
+scene_file: package://dwellcam/scenes/experiment1_example.yaml

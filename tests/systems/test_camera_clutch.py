@@ -19,6 +19,9 @@ def test_clutch_system_moves_only_while_engaged(discrete_step):
     context = clutch.CreateDefaultContext()
     desired = clutch.GetOutputPort("X_BP_desired")
     home = RigidTransform([0, 0, SPRK.home_height])
+    clutch.GetInputPort("X_MwM").FixValue(context, RigidTransform([0.3, 0.1, 0.2]))
+    clutch.GetInputPort("camera_pedal").FixValue(context, [0.0])
+    clutch.GetInputPort("valid").FixValue(context, [0.0])
     assert desired.Eval(context).IsExactlyEqualTo(home)
 
     step(clutch, context, RigidTransform([0.3, 0.1, 0.2]), 1.0)

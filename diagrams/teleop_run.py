@@ -1,0 +1,115 @@
+"""Running a teleoperation station: simulated or real time, until the duration, Ctrl-C or the
+Meshcat stop button; optional Meshcat recording (self-contained HTML) and left-camera video.
+
+On every way out (the end, Ctrl-C, an exception) the platform is left holding its last safe
+command (the Diagram simply stops stepping), and the hardware ports are closed, which homes
+the platform first when the driver is configured so (`home_on_exit`)."""
+
+import dataclasses
+import logging
+import time
+from pathlib import Path
+
+from pydrake.geometry import Meshcat
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+
+from dwellcam.diagrams.teleop import Scenario, TeleopStation, build_teleop
+
+STOP_BUTTON = "Stop"
+_log = logging.getLogger(__name__)
+
+
+@dataclasses.dataclass
+class RunResult:
+    simulated_time: float
+    wall_time: float
+    stopped_by: str
+    """"duration", "ctrl-c" or "stop button"."""
+
+
+def run_teleop(
+    scenario: Scenario,
+    *,
+    meshcat: Meshcat | None,
+    duration: float | None = None,
+    meshcat_html: Path | None = None,
+    video: Path | None = None,
+    video_fps: float = 10.0,
+    step: float = 0.1,
+    on_station=None,
+) -> RunResult:
+    """Builds and runs the scenario's station; see the module docstring.
+
+    Args:
+      meshcat: where to visualise (and where a MeshcatMtm reads its controls); None for none.
+      duration: s of simulated time, overriding the scenario's (inf: until stopped).
+      meshcat_html: save the run as a self-contained Meshcat recording.
+      video: write the left camera's frames (mp4 via OpenCV) at video_fps of simulated time.
+      step: s of simulated time between checks of the stop button.
+      on_station: optional callback(station, diagram) before the run starts (tests, logging).
+    """
+    duration = scenario.duration if duration is None else duration
+    station = build_teleop(scenario, meshcat=meshcat)
+    with station:
+        builder = DiagramBuilder()
+        builder.AddNamedSystem("station", station.diagram)
+        writer = None
+        if video is not None:
+            if "color_image_left" not in _output_names(station):
+                raise ValueError(
+                    "--video needs a camera in the scenario (camera: !SimulatedEndoscope)"
+                )
+            from pydrake.visualization import VideoWriter
+
+            writer = builder.AddSystem(
+                VideoWriter(filename=str(video), fps=video_fps, backend="cv2")
+            )
+            builder.Connect(
+                station.diagram.GetOutputPort("color_image_left"), writer.get_input_port()
+            )
+        diagram = builder.Build()
+        if on_station is not None:
+            on_station(station, diagram)
+        simulator = Simulator(diagram)
+        simulator.set_target_realtime_rate(scenario.realtime_rate)
+        simulator.Initialize()
+        if meshcat is not None:
+            meshcat.AddButton(STOP_BUTTON)
+        if station.visualizer is not None and meshcat_html is not None:
+            station.visualizer.StartRecording(set_transforms_while_recording=True)
+        start = time.perf_counter()
+        stopped_by = "duration"
+        context = simulator.get_context()
+        try:
+            while context.get_time() < duration:
+                target = min(duration, context.get_time() + step)
+                simulator.AdvanceTo(target)
+                if meshcat is not None and meshcat.GetButtonClicks(STOP_BUTTON) > 0:
+                    stopped_by = "stop button"
+                    break
+        except KeyboardInterrupt:
+            stopped_by = "ctrl-c"
+        finally:
+            wall = time.perf_counter() - start
+            if writer is not None:
+                writer.Save()
+            if station.visualizer is not None and meshcat_html is not None:
+                station.visualizer.StopRecording()
+                station.visualizer.PublishRecording()
+                _write_text(meshcat_html, meshcat.StaticHtml())
+            if meshcat is not None:
+                meshcat.DeleteButton(STOP_BUTTON, strict=False)
+        _log.info("stopped by %s at t = %.3f s", stopped_by, context.get_time())
+        return RunResult(simulated_time=context.get_time(), wall_time=wall, stopped_by=stopped_by)
+
+
+def _output_names(station: TeleopStation) -> set[str]:
+    diagram = station.diagram
+    return {diagram.get_output_port(i).get_name() for i in range(diagram.num_output_ports())}
+
+
+def _write_text(path: Path, text: str) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(text)
+    tmp.replace(path)
