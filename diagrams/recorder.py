@@ -1,0 +1,217 @@
+"""Recording demonstrations: the scripted expert drives the whole teleoperation Diagram
+(master -> clutch -> guard -> IK -> servos -> FK, rendered stereo endoscope) and the run is
+saved in the dataset format of analysis/dataset.py.
+
+A demonstration is a pure function of (RecordingConfig, experiment, seed): the scene
+generator, the expert, the domain randomisation and the camera effects all draw from
+generators seeded by the seed, so `record_demonstration` can run in any worker process (or
+on a cluster) and give the same files. `record_dataset` runs the jobs in parallel worker
+processes (joblib) and keeps the dataset's index in the parent process.
+"""
+
+import dataclasses
+import math
+from pathlib import Path
+
+import numpy as np
+from pydrake.systems.analysis import Simulator
+
+from dwellcam.analysis.camera_model import EndoscopeCamera
+from dwellcam.analysis.clutch import ClutchConfig
+from dwellcam.analysis.dataset import DatasetWriter, write_demonstration
+from dwellcam.analysis.expert import ExpertConfig, plan_demonstration
+from dwellcam.analysis.guard import GuardConfig
+from dwellcam.analysis.image_effects import apply_camera_effects
+from dwellcam.analysis.kinematics import StewartGeometry
+from dwellcam.analysis.scene import ground_truth
+from dwellcam.analysis.scene_generators import SceneGenerationConfig, generate_scene, preset
+from dwellcam.analysis.servo_model import ServoModelConfig
+from dwellcam.diagrams.teleop import (
+    Scenario,
+    ScriptedMtm,
+    SimulatedEndoscope,
+    SimulatedPlatform,
+    Visualization,
+    build_teleop,
+)
+
+SAMPLED_PORTS = {
+    # dataset array -> station output port
+    "X_BP": "X_BP_measured",
+    "X_BP_commanded": "X_BP_commanded",
+    "servo_angles": "servo_angles_measured",
+    "X_MwM": "X_MwM",
+    "pedal": "camera_pedal",
+    "engaged": "engaged",
+}
+
+
+@dataclasses.dataclass
+class RecordingConfig:
+    """Everything but the seed that decides a recorded demonstration."""
+
+    generation: SceneGenerationConfig = dataclasses.field(default_factory=lambda: preset("paper"))
+    expert: ExpertConfig = dataclasses.field(default_factory=ExpertConfig)
+    camera: EndoscopeCamera = dataclasses.field(default_factory=EndoscopeCamera)
+    clutch: ClutchConfig = dataclasses.field(default_factory=ClutchConfig)
+    guard: GuardConfig = dataclasses.field(default_factory=GuardConfig)
+    servos: ServoModelConfig = dataclasses.field(default_factory=ServoModelConfig)
+    control_period: float = 0.005
+    """s, the teleoperation loop's period (200 Hz)."""
+    sample_period: float = 0.02
+    """s between recorded samples (50 Hz; the dwell filter needs far less)."""
+    stereo: bool = True
+    """Also render and save the right eye."""
+
+    def with_image_size(self, width_px: int, height_px: int) -> "RecordingConfig":
+        return dataclasses.replace(self, camera=self.camera.with_size(width_px, height_px))
+
+
+def demonstration_name(experiment: int, seed: int) -> str:
+    return f"exp{experiment}_s{seed:06d}"
+
+
+def _rgb(image) -> np.ndarray:
+    return np.array(image.data[..., :3], dtype=np.uint8)
+
+
+def record_demonstration(
+    config: RecordingConfig, experiment: int, seed: int, root: str | Path
+) -> str:
+    """Records one demonstration into the dataset folder `root` (written atomically, not
+    indexed: see `record_dataset`); returns its folder name."""
+    name = demonstration_name(experiment, seed)
+    geometry = StewartGeometry.sprk()
+    generated = generate_scene(
+        experiment, seed, config=config.generation, camera=config.camera, geometry=geometry,
+        guard=config.guard,
+    )
+    plan = plan_demonstration(
+        generated, config=config.expert, seed=seed, clutch=config.clutch, guard=config.guard,
+        camera=config.camera, geometry=geometry,
+    )
+    scenario = Scenario(
+        mtm=ScriptedMtm(script=plan.script),
+        clutch=config.clutch,
+        guard=config.guard,
+        platform=SimulatedPlatform(servos=config.servos),
+        camera=SimulatedEndoscope(camera=config.camera),
+        scene=generated.scene,
+        visualization=Visualization(meshcat=False),
+        control_period=config.control_period,
+        duration=plan.duration,
+    )
+    station = build_teleop(scenario)
+    diagram = station.diagram
+    simulator = Simulator(diagram)
+    context = simulator.get_mutable_context()
+    simulator.Initialize()
+
+    # The first images, as the learner sees them (with the camera's image-space effects).
+    rng = np.random.default_rng([seed, 7])
+    left = apply_camera_effects(_rgb(diagram.GetOutputPort("color_image_left").Eval(context)),
+                                generated.image_effects, rng)
+    right = None
+    if config.stereo:
+        right = apply_camera_effects(
+            _rgb(diagram.GetOutputPort("color_image_right").Eval(context)),
+            generated.image_effects, rng,
+        )
+    X_WP = diagram.GetOutputPort("X_BP_measured").Eval(context).GetAsMatrix4()
+    truths = ground_truth(generated.scene, config.camera, station.X_WC["left"], X_WP)
+
+    samples = {key: [] for key in ("t", *SAMPLED_PORTS)}
+    steps = math.floor(plan.duration / config.sample_period + 1e-9) + 1
+    for k in range(steps):
+        simulator.AdvanceTo(k * config.sample_period)
+        samples["t"].append(context.get_time())
+        for key, port in SAMPLED_PORTS.items():
+            value = diagram.GetOutputPort(port).Eval(context)
+            samples[key].append(value.GetAsMatrix4() if hasattr(value, "GetAsMatrix4") else value)
+    trajectory = {
+        key: np.asarray(values, dtype=float).reshape(len(values), *np.shape(values[0]))
+        for key, values in samples.items()
+    }
+    for key in ("pedal", "engaged"):
+        trajectory[key] = trajectory[key].reshape(-1)
+
+    targets = set(generated.targets)
+    bodies, masks = [], {}
+    for body, truth in zip(generated.scene.bodies, truths, strict=True):
+        if truth.box_xywh_px is None:
+            continue  # not in view at all (the generator keeps bodies in view)
+        bodies.append(
+            {
+                "name": body.name,
+                "color": body.color,
+                "shape": body.shape,
+                "is_target": body.name in targets,
+                "box": [int(v) for v in truth.box_xywh_px],
+                "center_px": [float(v) for v in truth.center_px],
+                "mask_file": f"masks/{body.name}.png",
+            }
+        )
+        masks[body.name] = truth.mask
+    camera = config.camera
+    meta = {
+        "source": "simulation",
+        "experiment": experiment,
+        "seed": seed,
+        "task": {1: "centre the blue body", 2: "centre every blue body", 3: "centre the circle"}[
+            experiment
+        ],
+        "camera": {
+            "width_px": camera.width_px,
+            "height_px": camera.height_px,
+            "K": camera.intrinsics.tolist(),
+            "X_WC_left": station.X_WC["left"].tolist(),
+            "X_WC_right": station.X_WC["right"].tolist(),
+            "plane_height_W": station.plane_height_W,
+            "fov_m": [camera.fov_width, camera.fov_height],
+        },
+        "scene_yaml": generated.scene.dumps(),
+        "expert": {
+            "tour": plan.tour,
+            "segments": [dataclasses.asdict(s) for s in plan.segments],
+            "pans": plan.pans,
+        },
+        "bodies": bodies,
+    }
+    write_demonstration(
+        root, name, meta=meta, left=left, right=right, trajectory=trajectory, masks=masks
+    )
+    return name
+
+
+def record_dataset(
+    config: RecordingConfig,
+    *,
+    experiment: int,
+    seeds: list[int],
+    out: str | Path,
+    workers: int = 1,
+    resume: bool = True,
+    progress: bool = True,
+) -> list[str]:
+    """Records the demonstrations of these seeds into `out` (in parallel worker processes),
+    skipping those already complete when `resume`; returns all their names."""
+    writer = DatasetWriter(out)
+    names = [demonstration_name(experiment, s) for s in seeds]
+    if resume:
+        for name in names:  # folders finished after the last index update
+            if writer.is_complete(name):
+                writer.add(name)
+    todo = [s for s, n in zip(seeds, names, strict=True) if not (resume and writer.has(n))]
+    if todo:
+        from joblib import Parallel, delayed
+        from tqdm import tqdm
+
+        jobs = (delayed(record_demonstration)(config, experiment, s, str(out)) for s in todo)
+        results = Parallel(n_jobs=workers, return_as="generator_unordered")(jobs)
+        bar = tqdm(total=len(todo), desc=f"experiment {experiment}", unit="demo",
+                   disable=not progress)
+        with bar:
+            for name in results:
+                writer.add(name)
+                bar.update(1)
+    return names
