@@ -219,11 +219,11 @@ class ExpertConfig:
         except (TypeError, ValueError):
             half = []
         if len(half) != 2 or not all(
-            math.isfinite(v) and v > 2 * self.tremor_amplitude[1] for v in half
+            math.isfinite(v) and v > 4 * self.tremor_amplitude[1] for v in half
         ):
             _fail(
                 "comfortable_half_range",
-                "2 lengths (m) larger than twice the tremor amplitude",
+                "2 lengths (m) larger than 4 x the tremor amplitude",
                 self.comfortable_half_range,
             )
         self.comfortable_half_range = half
@@ -236,7 +236,7 @@ class ExpertConfig:
                 _fail(field, "3 finite numbers", getattr(self, field))
             setattr(self, field, vector)
         self.start_spread = _number("start_spread", self.start_spread, 0.0, 1.0)
-        if self.start_spread > min(half) - self.tremor_amplitude[1]:
+        if self.start_spread > min(half) - 2 * self.tremor_amplitude[1]:
             _fail("start_spread", "inside the comfortable range", self.start_spread)
         self.reclutch_time = _range("reclutch_time", self.reclutch_time, 0.01, 10.0)
         self.reclutch_return = _range("reclutch_return", self.reclutch_return, 0.0, 1.0)
@@ -370,8 +370,11 @@ class _Planner:
         self.centre = np.asarray(config.hand_centre[:2], dtype=float)
         self.tremor_amplitude = _uniform(rng, config.tremor_amplitude)
         self.tremor_frequency = _uniform(rng, config.tremor_frequency)
-        # The base path leaves room for the tremor on top of it (and a hair more).
-        self.half = np.asarray(config.comfortable_half_range) - self.tremor_amplitude - 1e-5
+        self.tremor_phases = rng.uniform(0, 2 * math.pi, size=3)
+        self.tremor_wander_phase = float(rng.uniform(0, 2 * math.pi))
+        # The base path leaves room for the tremor on top of it, and for the compensation
+        # of the tremor frozen by pedal events (see `pan`), up to one more amplitude.
+        self.half = np.asarray(config.comfortable_half_range) - 2 * self.tremor_amplitude - 1e-5
         self.guard_high = np.asarray(guard.half_range[:2], dtype=float) - config.guard_margin
         tremor_speed = (
             clutch.scale
@@ -393,6 +396,8 @@ class _Planner:
         self.hand0 = self.hand.copy()
         self.t = 0.0
         self.pan = np.zeros(2)
+        """The platform's offsets as the clutch commands them: while released, the value
+        frozen at the release; while engaged, the middle the tremor oscillates about."""
         self.pressed = False
         self.strokes: list[_Stroke] = []
         self.pedal_events: list[tuple[float, bool]] = []
@@ -400,19 +405,42 @@ class _Planner:
         self._open_reclutch: PlannedSegment | None = None
 
     # ------------------------------------------------------------- pedal and hand primitives
+    def on_grid(self, time: float) -> float:
+        """The first script sample at or after a time (pedal events happen on samples)."""
+        dt = self.c.sample_period
+        return math.ceil(time / dt - 1e-9) * dt
+
+    def tremor(self, t) -> np.ndarray:
+        """(..., 3) m: the hand's tremor at times t (frequency wandering by +-5 %)."""
+        t = np.asarray(t, dtype=float)
+        w = 2 * math.pi * _TREMOR_WANDER_HZ
+        p = self.tremor_wander_phase
+        phase = (
+            2
+            * math.pi
+            * self.tremor_frequency
+            * (t + _TREMOR_WANDER / w * (np.sin(w * t + p) - math.sin(p)))
+        )
+        return self.tremor_amplitude * np.sin(phase[..., None] + self.tremor_phases)
+
     def press(self, at: float) -> None:
+        """Pedal down at a time (on the sample grid). The clutch takes the hand's pose then
+        as its reference, tremor included: the platform's middle moves by -tremor."""
+        at = self.on_grid(at)
         if not self.pressed:
             self.pedal_events.append((at, True))
             self.pressed = True
+            self.pan = self.pan - self.to_platform @ self.tremor(at)[:2]
             if self._open_reclutch is not None:
                 self._open_reclutch.t_end = at
                 self._open_reclutch = None
 
     def release(self) -> None:
         if self.pressed:
-            self.t += _uniform(self.rng, self.c.pedal_lag)
+            self.t = self.on_grid(self.t + _uniform(self.rng, self.c.pedal_lag))
             self.pedal_events.append((self.t, False))
             self.pressed = False
+            self.pan = self.pan + self.to_platform @ self.tremor(self.t)[:2]  # frozen
 
     def move_hand(self, target: np.ndarray, duration: float) -> None:
         self.strokes.append(_Stroke(self.t, self.t + duration, self.hand.copy(), target.copy()))
@@ -477,11 +505,15 @@ class _Planner:
         )
 
     def engaged_stroke(self, d_hand: np.ndarray, duration: float, not_before: float) -> float:
-        """Presses the pedal (pedal_lead ahead) if needed and moves the hand by d_hand,
-        starting at not_before at the earliest; returns the start."""
+        """Presses the pedal (pedal_lead ahead) if needed and moves the hand so that the
+        platform moves by to_platform d_hand from where it was before the press (the stroke
+        makes up for the tremor the press took as reference), starting at not_before at the
+        earliest; returns the start."""
         lead = 0.0 if self.pressed else _uniform(self.rng, self.c.pedal_lead)
         start = max(self.t + lead, not_before)
+        before = self.pan
         self.press(start - lead)
+        d_hand = d_hand + self.to_hand @ (before - self.pan)
         self.t = start
         self.move_hand(self.hand + d_hand, duration)
         return start
@@ -508,10 +540,9 @@ class _Planner:
                 part, self.stroke_time(distance, nominal(distance)), not_before
             )
             first = start if math.isnan(first) else first
-            remaining = remaining - part
+            remaining = self.to_hand @ (goal - self.pan)
         else:
             raise RuntimeError("pan_to: the stroke did not converge (bug)")
-        self.pan = goal.copy()  # exactly (the strokes add up to it)
         return self.t if math.isnan(first) else first
 
     def prepare(self, d_next: np.ndarray, release: bool) -> None:
@@ -537,7 +568,7 @@ class _Planner:
 
     # ------------------------------------------------------------------------------ script
     def script(self, duration: float) -> MtmScript:
-        c, rng = self.c, self.rng
+        c = self.c
         dt = c.sample_period
         n = math.ceil(duration / dt - 1e-9) + 1
         t = np.arange(n) * dt
@@ -546,18 +577,7 @@ class _Planner:
             active = t >= stroke.t0
             s = (t[active] - stroke.t0) / (stroke.t1 - stroke.t0)
             hand[active] = stroke.p0 + minimum_jerk(s)[:, None] * (stroke.p1 - stroke.p0)
-        phases = rng.uniform(0, 2 * math.pi, size=3)
-        wander_phase = rng.uniform(0, 2 * math.pi)
-        # Frequency wanders by +-_TREMOR_WANDER with period 1 / _TREMOR_WANDER_HZ; the phase
-        # is the integral of the frequency.
-        w = 2 * math.pi * _TREMOR_WANDER_HZ
-        phase = (
-            2
-            * math.pi
-            * self.tremor_frequency
-            * (t + _TREMOR_WANDER / w * (np.sin(w * t + wander_phase) - math.sin(wander_phase)))
-        )
-        tremor = self.tremor_amplitude * np.sin(phase[:, None] + phases[None, :])
+        tremor = self.tremor(t)
         pose = np.zeros((n, 6))
         pose[:, :2] = hand + tremor[:, :2]
         pose[:, 2] = c.hand_centre[2] + tremor[:, 2]
@@ -725,7 +745,7 @@ def plan_demonstration(
             planner.prepare(d_next, release)
         elif release:
             planner.release()
-    end = max(not_before, planner.t) + config.final_hold
+    end = planner.on_grid(max(not_before, planner.t) + config.final_hold)
     _close_holds(planner.segments, end)
     script = planner.script(end)
     segments = sorted(planner.segments, key=lambda s: (s.t_start, SEGMENT_KINDS.index(s.kind)))
