@@ -83,12 +83,21 @@ def record_demonstration(
     name = demonstration_name(experiment, seed)
     geometry = StewartGeometry.sprk()
     generated = generate_scene(
-        experiment, seed, config=config.generation, camera=config.camera, geometry=geometry,
+        experiment,
+        seed,
+        config=config.generation,
+        camera=config.camera,
+        geometry=geometry,
         guard=config.guard,
     )
     plan = plan_demonstration(
-        generated, config=config.expert, seed=seed, clutch=config.clutch, guard=config.guard,
-        camera=config.camera, geometry=geometry,
+        generated,
+        config=config.expert,
+        seed=seed,
+        clutch=config.clutch,
+        guard=config.guard,
+        camera=config.camera,
+        geometry=geometry,
     )
     scenario = Scenario(
         mtm=ScriptedMtm(script=plan.script),
@@ -109,13 +118,15 @@ def record_demonstration(
 
     # The first images, as the learner sees them (with the camera's image-space effects).
     rng = np.random.default_rng([seed, 7])
-    left = apply_camera_effects(_rgb(diagram.GetOutputPort("color_image_left").Eval(context)),
-                                generated.image_effects, rng)
+    left = apply_camera_effects(
+        _rgb(diagram.GetOutputPort("color_image_left").Eval(context)), generated.image_effects, rng
+    )
     right = None
     if config.stereo:
         right = apply_camera_effects(
             _rgb(diagram.GetOutputPort("color_image_right").Eval(context)),
-            generated.image_effects, rng,
+            generated.image_effects,
+            rng,
         )
     X_WP = diagram.GetOutputPort("X_BP_measured").Eval(context).GetAsMatrix4()
     truths = ground_truth(generated.scene, config.camera, station.X_WC["left"], X_WP)
@@ -208,8 +219,9 @@ def record_dataset(
 
         jobs = (delayed(record_demonstration)(config, experiment, s, str(out)) for s in todo)
         results = Parallel(n_jobs=workers, return_as="generator_unordered")(jobs)
-        bar = tqdm(total=len(todo), desc=f"experiment {experiment}", unit="demo",
-                   disable=not progress)
+        bar = tqdm(
+            total=len(todo), desc=f"experiment {experiment}", unit="demo", disable=not progress
+        )
         with bar:
             for name in results:
                 writer.add(name)

@@ -74,14 +74,14 @@ def test_edited_or_truncated_files_are_refused(tmp_path):
     write_one(tmp_path)
     npz = tmp_path / "d0" / "trajectory.npz"
     npz.write_bytes(npz.read_bytes()[:-10])
-    with pytest.raises(DatasetError, match="trajectory.npz: corrupt or edited"):
+    with pytest.raises(DatasetError, match=r"trajectory\.npz: corrupt or edited"):
         load_demonstration(tmp_path / "d0")
 
 
 def test_missing_file_and_wrong_version(tmp_path):
     write_one(tmp_path)
     (tmp_path / "d0" / "right.png").unlink()
-    with pytest.raises(DatasetError, match="right.png: missing"):
+    with pytest.raises(DatasetError, match=r"right\.png: missing"):
         load_demonstration(tmp_path / "d0")
     doc = json.loads((tmp_path / "d0" / "demonstration.json").read_text())
     doc["version"] = 99
@@ -126,5 +126,5 @@ def test_interrupted_write_leaves_no_partial_demonstration(tmp_path, monkeypatch
 
 
 def test_not_a_dataset(tmp_path):
-    with pytest.raises(DatasetError, match="no index.json"):
+    with pytest.raises(DatasetError, match=r"no index\.json"):
         open_dataset(tmp_path)
