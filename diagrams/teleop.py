@@ -61,7 +61,8 @@ from dwellcam.systems.workspace_guard import WorkspaceGuard
 @dataclasses.dataclass
 class ScriptedMtm:
     """A master that plays a script: `script_file` (CSV or YAML, see analysis/mtm_script.py;
-    relative to the scenario file, or package://dwellcam/...) or an inline `script`."""
+    relative to the scenario file, or package://dwellcam/...) or an inline `script`; with
+    neither, a master at rest with the pedal released."""
 
     script_file: str = ""
     script: typing.Optional[MtmScript] = None  # noqa: UP045 (Drake's yaml needs Optional)
@@ -241,7 +242,7 @@ def _add_mtm(builder: DiagramBuilder, scenario: Scenario, meshcat: Meshcat | Non
         elif config.script_file:
             script = MtmScript.load(resolve_path(config.script_file))
         else:
-            raise ValueError("ScriptedMtm needs a script_file or an inline script")
+            script = MtmScript()  # a master at rest, pedal released
         return builder.AddNamedSystem("mtm", scripted_mtm_system.ScriptedMtm(script=script))
     if isinstance(config, MeshcatMtm):
         if meshcat is None:

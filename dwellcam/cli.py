@@ -13,6 +13,7 @@ import sys
 SUBCOMMANDS: dict[str, str] = {
     "workspace": "reachable workspace of the SPRK, certified pan square, field-of-view table",
     "teleop": "run a teleoperation Diagram (simulated or hardware) from a scenario file",
+    "record": "record scripted-expert demonstrations (simulation) into a dataset folder",
     "bench": "speed figures as ratios against baselines measured in the same run",
 }
 

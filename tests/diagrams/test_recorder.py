@@ -1,0 +1,76 @@
+"""Recording demonstrations through the full Diagram, into the dataset format."""
+
+import numpy as np
+import pytest
+from pydrake.systems.analysis import Simulator
+
+from dwellcam.analysis.dataset import load_demonstration, open_dataset
+from dwellcam.analysis.kinematics import StewartGeometry, forward_kinematics
+from dwellcam.analysis.scene import PhantomScene
+from dwellcam.diagrams import recorder
+from dwellcam.diagrams.recorder import RecordingConfig, record_dataset, record_demonstration
+from dwellcam.diagrams.teleop import Scenario, SimulatedEndoscope, build_teleop
+
+pytestmark = pytest.mark.render
+SMALL = RecordingConfig().with_image_size(192, 108)
+
+
+@pytest.fixture(scope="module")
+def demo(tmp_path_factory):
+    root = tmp_path_factory.mktemp("data")
+    name = record_demonstration(SMALL, 1, 0, root)
+    return load_demonstration(root / name)
+
+
+def test_recorded_poses_agree_with_the_kinematics(demo):
+    geometry = StewartGeometry.sprk()
+    for k in range(0, len(demo.times), 25):
+        fk = forward_kinematics(geometry, demo.trajectory["servo_angles"][k])
+        np.testing.assert_allclose(fk.X_BP, demo.X_BP[k], atol=1e-9)
+    assert demo.times[-1] > 5.0  # at least one dwell long
+    assert demo.trajectory["engaged"].max() == 1.0
+
+
+def test_ground_truth_masks_match_the_rendered_bodies(demo):
+    scene = PhantomScene.loads(demo.meta["scene_yaml"])
+    station = build_teleop(Scenario(camera=SimulatedEndoscope(camera=SMALL.camera), scene=scene))
+    context = Simulator(station.diagram).get_context()
+    labels = station.diagram.GetOutputPort("label_image_left").Eval(context).data[..., 0]
+    assert len(demo.bodies) == len(scene.bodies)
+    for body in demo.bodies:
+        rendered = labels == station.labels[body.name]
+        iou = (rendered & body.mask).sum() / (rendered | body.mask).sum()
+        assert iou > 0.95, (body.name, iou)
+    assert sum(b.is_target for b in demo.bodies) == 1  # experiment 1: the blue one
+
+
+def test_a_demonstration_is_a_pure_function_of_config_and_seed(demo, tmp_path):
+    again = load_demonstration(tmp_path / record_demonstration(SMALL, 1, 0, tmp_path))
+    np.testing.assert_array_equal(again.left, demo.left)
+    np.testing.assert_array_equal(again.X_BP, demo.X_BP)
+
+
+def test_interrupted_recording_and_resume(tmp_path, monkeypatch):
+    out = tmp_path / "data"
+    record_dataset(SMALL, experiment=3, seeds=[0, 1], out=out, progress=False)
+    first = (out / "exp3_s000000" / "trajectory.npz").stat().st_mtime_ns
+
+    real = recorder.record_demonstration
+
+    def crash_on_seed_3(config, experiment, seed, root):
+        if seed == 3:
+            raise KeyboardInterrupt
+        return real(config, experiment, seed, root)
+
+    monkeypatch.setattr(recorder, "record_demonstration", crash_on_seed_3)
+    with pytest.raises(KeyboardInterrupt):
+        record_dataset(SMALL, experiment=3, seeds=[0, 1, 2, 3, 4], out=out, progress=False)
+    assert sorted(p.name for p in out.iterdir() if not p.name.startswith("index")) == [
+        "exp3_s000000",
+        "exp3_s000001",
+        "exp3_s000002",
+    ]
+    monkeypatch.undo()
+    record_dataset(SMALL, experiment=3, seeds=[0, 1, 2, 3, 4], out=out, progress=False)
+    assert open_dataset(out).names == [f"exp3_s00000{i}" for i in range(5)]
+    assert (out / "exp3_s000000" / "trajectory.npz").stat().st_mtime_ns == first  # skipped
