@@ -11,7 +11,9 @@ image-space effects for the demonstration.
 - Experiment 3: one disc and 1-3 rectangles, each of a random colour out of yellow, blue,
   orange (the disc's too); target: the disc.
 
-Placement (rejection sampling, a numpy Generator seeded from (experiment, seed)): bodies keep
+Placement (random sequential placement: each body uniformly among the free places on a
+0.1 mm grid, jittered and checked exactly; the whole layout is retried if one gets stuck;
+numpy Generators seeded from (experiment, seed)): bodies keep
 `min_gap` apart (footprint to footprint; at least the scene's validation gap), are wholly
 inside the left image at home with `image_margin` to spare (the body's rims are projected
 through the camera model, so the perspective growth of its raised top counts), and their
@@ -23,18 +25,20 @@ highlight spot, a cylindrical bend a streak that can cut a body in two under a g
 analysis/scene.py). The knobs that set how often bodies split are in `HighlightConfig`:
 `cylinder_share` (which bodies get a bend), `cylinder_aligned_share` (which of those are
 turned so that their bend axis is square to the view direction at home, which puts the streak
-across the body in the first image; a randomly turned bend shows a streak only in a small
-share of placements, about 13 % measured for rectangles), the bend and dome heights, and the
-glossiness range in `DomainRandomization`.
+across the body in the first image; a randomly turned, shallow bend shows a streak only in
+a small share of placements), `cylinder_share_by_experiment` (the same per experiment), the
+bend and dome heights, and the glossiness range in `DomainRandomization`. The ``paper``
+preset's figures are in `preset`; benchmarks/scene_box_accuracy.py measures them.
 
 Random streams: layout, appearance (tops, glossiness, colours), lighting and slab, and camera
 effects each draw from their own child of one SeedSequence, so changing e.g. the glossiness
 range does not move the bodies. Only the aligned flags feed back into the layout (an aligned
 rectangle's yaw follows its position).
 
-Presets (`preset`): ``clean`` (no randomisation, domes only: the baseline the proposals should
-box perfectly), ``paper`` (the defaults: aims at the paper's conditions, some bodies split;
-calibrate against its box accuracies 80 / 70.8 / 70.5 %), ``hard`` (wider ranges).
+Presets (`preset`): ``clean`` (no randomisation, domes only: a baseline; the paper-faithful
+proposals box 100 / 98.7 / 86.4 % of its bodies, the misses being domed rectangles),
+``paper`` (the defaults: aims at the paper's conditions, some bodies split; fitted to its box
+accuracies 80 / 70.8 / 70.5 %), ``hard`` (wider ranges).
 """
 
 import dataclasses
@@ -120,8 +124,10 @@ def _integers(rng: np.random.Generator, pair: list[int]) -> int:
 class HighlightConfig:
     """Body tops: how many bodies can show a splitting streak (module docstring)."""
 
-    cylinder_share: float = 0.45
+    cylinder_share: float = 0.3
     """Probability that a body gets a cylindrical bend (a streak) instead of a dome (a spot)."""
+    cylinder_share_by_experiment: list[float] = dataclasses.field(default_factory=list)
+    """Empty, or 3 values overriding cylinder_share for experiments 1, 2, 3 (calibration)."""
     cylinder_aligned_share: float = 0.5
     """Of the bent bodies, the share turned so that the bend axis is square to the view
     direction at home (the streak then crosses the body in the first image)."""
@@ -137,12 +143,27 @@ class HighlightConfig:
     cylinder_height: list[float] = dataclasses.field(default_factory=lambda: [0.0002, 0.0004])
     """m: range of a bend's rise over the side wall (more rise: a streak for wider views)."""
 
+    def share_for(self, experiment: int) -> float:
+        """The cylinder share of an experiment (the override if given)."""
+        if self.cylinder_share_by_experiment:
+            return self.cylinder_share_by_experiment[EXPERIMENTS.index(experiment)]
+        return self.cylinder_share
+
     def validate(self, source: str = "HighlightConfig") -> "HighlightConfig":
         for field in ("cylinder_share", "cylinder_aligned_share", "cylinder_axis_width_share"):
             setattr(self, field, _number(source, field, getattr(self, field), 0.0, 1.0))
+        by_experiment = self.cylinder_share_by_experiment
+        if len(by_experiment) not in (0, len(EXPERIMENTS)):
+            _fail(source, "cylinder_share_by_experiment", "empty or 3 shares", by_experiment)
+        self.cylinder_share_by_experiment = [
+            _number(source, "cylinder_share_by_experiment", v, 0.0, 1.0) for v in by_experiment
+        ]
         self.flat_share = _number(source, "flat_share", self.flat_share, 0.0, 1.0)
-        if self.flat_share + self.cylinder_share > 1.0 + 1e-12:
-            _fail(source, "flat_share", "<= 1 - cylinder_share", self.flat_share)
+        if (
+            self.flat_share + max([self.cylinder_share, *self.cylinder_share_by_experiment])
+            > 1 + 1e-12
+        ):
+            _fail(source, "flat_share", "<= 1 - every cylinder share", self.flat_share)
         self.aligned_jitter = _number(source, "aligned_jitter", self.aligned_jitter, 0.0, math.pi)
         self.dome_height = _range(source, "dome_height", self.dome_height, 0.0, 0.002)
         self.cylinder_height = _range(source, "cylinder_height", self.cylinder_height, 0.0, 0.002)
@@ -248,7 +269,11 @@ class SceneGenerationConfig:
     """Whole-layout retries before giving up."""
     tries_per_body: int = 200
     """Positions tried for one body before the layout is restarted."""
-    highlights: HighlightConfig = dataclasses.field(default_factory=HighlightConfig)
+    highlights: HighlightConfig = dataclasses.field(
+        default_factory=lambda: HighlightConfig(cylinder_share_by_experiment=[0.25, 0.45, 0.2])
+    )
+    """Paper preset: per-experiment bend shares fitted so that the paper-faithful proposals'
+    box accuracy lands near the paper's 80 / 70.8 / 70.5 % (see `preset`)."""
     randomization: DomainRandomization = dataclasses.field(
         default_factory=lambda: DomainRandomization(
             light_intensity=[3.6, 4.4],
@@ -323,10 +348,15 @@ def preset(name: str) -> SceneGenerationConfig:
 
     - clean: no randomisation at all (nominal light, no fill, fixed glossiness 0.95, the
       slab template as is, neutral camera) and dome tops only (a highlight spot; no streaks).
-    - paper: the defaults (see the field defaults): glossy bodies (0.9-1.0), 45 % bent, half
-      of those turned to show their streak at home, mild light / slab / camera jitter.
-    - hard: wider ranges: more and higher bends, dimmer to brighter light with a stronger
-      fill, stronger slab texture, more blur, noise and colour casts.
+    - paper: the defaults (see the field defaults): glossy bodies (0.9-1.0); 25 / 45 / 20 %
+      of the bodies bent (experiments 1 / 2 / 3), half of those turned to show their streak
+      at home; mild light / slab / camera jitter. Measured with Drake renders at 1920x1080
+      and the paper-faithful proposals (benchmarks/scene_box_accuracy.py, seeds 100-139):
+      box accuracy 77.9 / 74.8 / 74.6 % (the paper: 80 / 70.8 / 70.5 %); a bent body is boxed
+      correctly about 35 % of the time, a domed disc 99 %, a domed rectangle about 85 %.
+    - hard: wider ranges: more (70 %) and higher bends, dimmer to brighter light with a
+      stronger fill, stronger slab texture, more blur, noise and colour casts (paper-method
+      box accuracy about 47 / 40 / 28 %).
     """
     if name == "paper":
         return SceneGenerationConfig().validate(source="preset 'paper'")
@@ -448,24 +478,25 @@ def _body_specs(experiment: int, config: SceneGenerationConfig, rng) -> list[_Sp
     return [specs[i] for i in order]
 
 
-def _appearance(specs: list[_Spec], config: SceneGenerationConfig, rng) -> None:
+def _appearance(specs: list[_Spec], config: SceneGenerationConfig, experiment: int, rng) -> None:
     """Tops, bend axes, aligned flags, glossiness and colour jitter (fixed count of draws per
     body, so a change of one share does not reshuffle the others)."""
     hl = config.highlights
     dr = config.randomization
+    cylinder_share = hl.share_for(experiment)
     for spec in specs:
         u_top, u_aligned, u_axis, u_offset = rng.uniform(size=4)
         rise_dome = _uniform(rng, hl.dome_height)
         rise_bend = _uniform(rng, hl.cylinder_height)
         spec.glossiness = _uniform(rng, dr.glossiness)
         jitter = 1.0 + dr.body_color_jitter * (2.0 * rng.uniform(size=3) - 1.0)
-        if u_top < hl.cylinder_share:
+        if u_top < cylinder_share:
             spec.top, spec.rise = "cylinder", rise_bend
             spec.aligned = bool(u_aligned < hl.cylinder_aligned_share)
             spec.aligned_offset = float((2.0 * u_offset - 1.0) * hl.aligned_jitter)
             wide = spec.shape == "rectangle" and u_axis < hl.cylinder_axis_width_share
             spec.cylinder_axis = "width" if wide else "length"
-        elif u_top < hl.cylinder_share + hl.flat_share:
+        elif u_top < cylinder_share + hl.flat_share:
             spec.top, spec.rise = "flat", 0.0
         else:
             spec.top, spec.rise = "dome", rise_dome
@@ -673,7 +704,7 @@ def generate_scene(
         np.random.default_rng(s) for s in streams
     )
     specs = _body_specs(experiment, config, spec_rng)
-    _appearance(specs, config, look_rng)
+    _appearance(specs, config, experiment, look_rng)
 
     # Dummy scene for plane heights, then the image bounds at home.
     base = PhantomScene(slab=dataclasses.replace(config.slab))

@@ -157,9 +157,14 @@ def test_highlight_shares_and_aligned_bends():
     shares = [
         np.mean([b.top == "cylinder" for b in generate_scene(2, s).scene.bodies]) for s in range(60)
     ]
-    assert np.mean(shares) == pytest.approx(
-        SceneGenerationConfig().highlights.cylinder_share, abs=0.1
+    expected = SceneGenerationConfig().highlights.share_for(2)
+    assert np.mean(shares) == pytest.approx(expected, abs=0.1)
+    # The per-experiment override takes precedence over the common share.
+    override = SceneGenerationConfig(
+        highlights=HighlightConfig(cylinder_share=0.5, cylinder_share_by_experiment=[1, 0, 1])
     )
+    assert {b.top for b in generate_scene(1, 0, config=override).scene.bodies} == {"cylinder"}
+    assert {b.top for b in generate_scene(2, 0, config=override).scene.bodies} == {"dome"}
 
 
 @pytest.mark.parametrize("name", PRESETS)
@@ -242,6 +247,10 @@ def test_impossible_requests_fail_with_a_clear_message():
         (SceneGenerationConfig(experiment3_colors=["teal"]), "experiment3_colors"),
         (SceneGenerationConfig(distractor_color="blue"), "distractor_color"),
         (SceneGenerationConfig(highlights=HighlightConfig(cylinder_share=1.5)), "cylinder_share"),
+        (
+            SceneGenerationConfig(highlights=HighlightConfig(cylinder_share_by_experiment=[0.2])),
+            "cylinder_share_by_experiment",
+        ),
         (
             SceneGenerationConfig(randomization=DomainRandomization(glossiness=[0.5, 1.5])),
             "glossiness",
