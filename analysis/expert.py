@@ -349,7 +349,8 @@ class _Planner:
     """Builds the hand path (strokes), the pedal events and the segments in time order.
 
     Invariants: `t` is the time the hand is next free; `hand` its (base, tremor-free) x, y;
-    `pan` the platform offsets the strokes so far command; `pressed` the pedal.
+    `pan` the platform offsets the clutch commands (tremor frozen at pedal events included);
+    `pressed` the pedal.
     """
 
     def __init__(self, *, config: ExpertConfig, rng, clutch: ClutchConfig, guard: GuardConfig):
