@@ -243,6 +243,16 @@ class ExpertConfig:
         self.guard_margin = _number("guard_margin", self.guard_margin, 0.0, 0.1)
         self.final_hold = _number("final_hold", self.final_hold, 0.0, 60.0)
         self.sample_period = _number("sample_period", self.sample_period, 1e-4, 1.0)
+        # The start (reaction, maybe a first hand placement) must not look like a dwell.
+        if self.reaction_delay[1] + self.reclutch_time[1] + self.pedal_lead[1] >= (
+            self.max_still_time
+        ):
+            _fail(
+                "reaction_delay",
+                "short enough that its high end + reclutch_time + pedal_lead (highs) < "
+                "max_still_time",
+                self.reaction_delay,
+            )
         # A re-clutch inside the shortest glance must fit before the glance ends.
         longest_reclutch = self.pedal_lag[1] + self.reclutch_time[1] + self.pedal_lead[1]
         if longest_reclutch > self.max_still_time - self.settle_time:

@@ -245,6 +245,7 @@ def test_yaml_round_trips_and_validation():
         ("glance_time", [1.0, 4.0]),  # + settle reaches max_still_time
         ("corrections", [0, 1]),  # a target needs an exact last correction
         ("visiting_order", "alphabetical"),
+        ("reaction_delay", [0.5, 4.0]),  # the start would read as a dwell
         ("comfortable_half_range", [0.0002, 0.04]),
     ]:
         with pytest.raises(ValueError, match=field):
