@@ -66,7 +66,28 @@ EXTENDED_EXTRA = (
     "highlight_share",
     *(f"hue_{i:02d}" for i in range(12)),
 )
-FEATURE_SETS = {"paper": PAPER_FEATURES, "extended": PAPER_FEATURES + EXTENDED_EXTRA}
+COMPACT_FEATURES = (
+    "area_px",
+    "circularity",
+    "solidity",
+    "extent",
+    "elongation",
+    "n_vertices",
+    "hue_cos",
+    "hue_sin",
+    "mean_saturation",
+    "red_share",
+    "green_share",
+    "blue_share",
+)
+"""Scale-free shape and colour descriptors plus size: few enough for a 100-sample training
+set (the improved pipeline's default); a subset of the extended set."""
+
+FEATURE_SETS = {
+    "paper": PAPER_FEATURES,
+    "extended": PAPER_FEATURES + EXTENDED_EXTRA,
+    "compact": COMPACT_FEATURES,
+}
 
 APPROX_EPSILON = 0.005
 """approxPolyDP epsilon as a share of the contour's perimeter (module docstring)."""
@@ -190,8 +211,13 @@ def region_features(
         if not isinstance(region, Region):
             raise TypeError(f"regions[{i}] must be a Region, got {type(region).__name__}")
         row = _paper_features(image_rgb, region)
-        if feature_set == "extended":
+        if feature_set != "paper":
             row += _extended_features(image_rgb, region)
         rows.append(row)
-    out = np.array(rows, dtype=float).reshape(len(regions), len(names))
+    out = np.array(rows, dtype=float).reshape(
+        len(regions), len(FEATURE_SETS["extended"] if feature_set != "paper" else names)
+    )
+    if feature_set == "compact":
+        columns = [FEATURE_SETS["extended"].index(name) for name in COMPACT_FEATURES]
+        out = out[:, columns]
     return out

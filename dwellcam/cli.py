@@ -14,6 +14,9 @@ SUBCOMMANDS: dict[str, str] = {
     "workspace": "reachable workspace of the SPRK, certified pan square, field-of-view table",
     "teleop": "run a teleoperation Diagram (simulated or hardware) from a scenario file",
     "record": "record scripted-expert demonstrations (simulation) into a dataset folder",
+    "train": "train a viewpoint model (proposals + features + elastic-net ranker)",
+    "evaluate": "evaluate a model on a dataset: MSE, box and rank accuracy, annotated images",
+    "reproduce": "the paper's three experiments end to end, beside the paper's figures",
     "bench": "speed figures as ratios against baselines measured in the same run",
 }
 
