@@ -50,6 +50,7 @@ class DemoCandidates:
     """The candidate viewpoints of one demonstration under one pipeline."""
 
     name: str
+    experiment: int | None
     regions: list[Region]
     features: np.ndarray
     """(N, F)."""
@@ -89,6 +90,7 @@ def extract_candidates(demo: Demonstration, pipeline: Pipeline) -> DemoCandidate
         features = np.zeros((0, len(feature_names(pipeline.features))))
     return DemoCandidates(
         name=demo.name,
+        experiment=demo.meta.get("experiment"),
         regions=regions,
         features=features,
         labels=labels,
@@ -163,7 +165,9 @@ class ExperimentResult:
         }
 
 
-def fit_model(pipeline: Pipeline, demos: list[DemoCandidates]) -> ViewpointModel:
+def fit_model(
+    pipeline: Pipeline, demos: list[DemoCandidates], *, meta: dict | None = None
+) -> ViewpointModel:
     """The pipeline's ranker fitted on labelled demonstrations (hyper-parameters by the
     hold-out search; grouped by demonstration when the pipeline says so)."""
     X, y, groups = stack(demos)
@@ -175,7 +179,17 @@ def fit_model(pipeline: Pipeline, demos: list[DemoCandidates]) -> ViewpointModel
         groups=groups if pipeline.grouped_holdout else None,
         config=pipeline.ranker,
     )
-    return ViewpointModel(pipeline=pipeline, ranker=ranker)
+    return ViewpointModel(pipeline=pipeline, ranker=ranker, meta=dict(meta or {}))
+
+
+def training_meta(demos: list[DemoCandidates]) -> dict:
+    """The model file's record of its training data."""
+    experiments = sorted({d.experiment for d in demos if d.experiment is not None})
+    return {
+        "experiments": experiments,
+        "demonstrations": len(demos),
+        "candidates": int(sum(len(d.labels) for d in demos)),
+    }
 
 
 def evaluate_model(model: ViewpointModel, demos: list[DemoCandidates]) -> dict:
@@ -213,7 +227,7 @@ def run_experiment(
     ]
     labelled = [d for d in candidates if d.labelled]
     train, test = split_by_demonstration(labelled, n_train=n_train, n_test=n_test, seed=seed)
-    model = fit_model(pipeline, train)
+    model = fit_model(pipeline, train, meta=training_meta(train))
     X_train, y_train, _ = stack(train)
     X_test, y_test, _ = stack(test)
     metrics = evaluate_model(model, test)

@@ -3,15 +3,22 @@
 Each servo's horn angle follows its goal with a first-order response (time constant tau,
 about 0.2 s for the SPRK's XL-320s), saturated at a maximum speed, discretised exactly for a
 fixed step: the angle moves by (goal - angle) (1 - exp(-dt / tau)), clipped to
-+-max_speed dt. Goals and readings are whole ticks: an XL-320 has 1024 ticks over 300 deg
-with 512 at the horn's horizontal (DESIGN.md); a mirrored servo counts the other way, so it
-rounds the other way too.
++-max_speed dt. Goals and readings are whole ticks of the servo's tick model
+(analysis/dynamixel_ticks.py: XL-320 0..1023 over 300 deg, 512 = horn horizontal; XM430
+0..4095 over 360 deg); a mirrored servo counts the other way, so it rounds the other way too.
 """
 
 import dataclasses
 import math
 
 import numpy as np
+
+from dwellcam.analysis.dynamixel_ticks import (
+    ServoModel,
+    angles_to_ticks,
+    servo_model,
+    ticks_to_angles,
+)
 
 
 @dataclasses.dataclass
@@ -20,56 +27,93 @@ class ServoModelConfig:
     """s, first-order position response."""
     max_speed: float = math.radians(684.0)
     """rad/s; the XL-320 no-load speed is 114 rpm = 684 deg/s."""
-    ticks_per_revolution_span: int = 1024
-    """Ticks over `span_deg` (XL-320: 1024 over 300 deg)."""
-    span_deg: float = 300.0
-    centre_tick: int = 512
-    """The tick with the horn horizontal (angle 0)."""
+    ticks: str = "XL320"
+    """Tick model (analysis/dynamixel_ticks.py): "XL320" or "XM430"."""
     quantise: bool = True
+    """Round goals and readings to whole ticks (False: an ideal continuous servo)."""
 
     def validate(self) -> "ServoModelConfig":
-        for field in ("time_constant", "max_speed", "span_deg"):
+        for field in ("time_constant", "max_speed"):
             value = getattr(self, field)
             if not (math.isfinite(value) and value > 0):
                 raise ValueError(f"servo field '{field}' must be > 0, got {value!r}")
-        if self.ticks_per_revolution_span < 2:
-            raise ValueError("servo field 'ticks_per_revolution_span' must be >= 2")
+        servo_model(self.ticks)  # raises for an unknown model
         return self
+
+    @property
+    def tick_model(self) -> ServoModel:
+        return servo_model(self.ticks)
 
     @property
     def tick_size(self) -> float:
         """rad per tick."""
-        return math.radians(self.span_deg) / self.ticks_per_revolution_span
+        return self.tick_model.tick_rad
 
 
-def tick_signs(mirrored) -> np.ndarray:
-    """(6,) +1 for a servo mounted normally, -1 for a mirrored one (ticks count backwards)."""
-    return np.where(np.asarray(mirrored, dtype=bool), -1.0, 1.0)
-
-
-def angles_to_ticks(config: ServoModelConfig, angles: np.ndarray, sign: np.ndarray) -> np.ndarray:
-    """(6,) rad -> (6,) int ticks, rounded to the nearest tick and clamped to the range;
-    sign from `tick_signs`."""
-    ticks = np.rint(config.centre_tick + sign * np.asarray(angles) / config.tick_size)
-    return np.clip(ticks, 0, config.ticks_per_revolution_span - 1).astype(np.int64)
-
-
-def ticks_to_angles(config: ServoModelConfig, ticks: np.ndarray, sign: np.ndarray) -> np.ndarray:
-    return sign * (np.asarray(ticks, dtype=float) - config.centre_tick) * config.tick_size
-
-
-def quantise_angles(config: ServoModelConfig, angles: np.ndarray, sign: np.ndarray) -> np.ndarray:
-    """Angles as a servo can hold them (whole ticks), or unchanged if quantise is off."""
+def quantise_angles(config: ServoModelConfig, angles: np.ndarray, mirrored) -> np.ndarray:
+    """Angles as the servos can hold them (whole ticks), or unchanged if quantise is off."""
+    angles = np.asarray(angles, dtype=float)
     if not config.quantise:
-        return np.asarray(angles, dtype=float)
-    return ticks_to_angles(config, angles_to_ticks(config, angles, sign), sign)
+        return angles
+    model = config.tick_model
+    return ticks_to_angles(model, angles_to_ticks(model, angles, mirrored), mirrored)
 
 
 def servo_step(
-    config: ServoModelConfig, angles: np.ndarray, goals: np.ndarray, dt: float, sign: np.ndarray
+    config: ServoModelConfig, angles: np.ndarray, goals: np.ndarray, dt: float, mirrored
 ) -> np.ndarray:
     """The true horn angles after dt s, moving toward the (tick-quantised) goals."""
-    goals = quantise_angles(config, goals, sign)
+    goals = quantise_angles(config, goals, mirrored)
     step = (goals - angles) * (1.0 - math.exp(-dt / config.time_constant))
     limit = config.max_speed * dt
     return angles + np.minimum(np.maximum(step, -limit), limit)
+
+
+def best_quantised_pan(
+    geometry,
+    config: ServoModelConfig,
+    target: np.ndarray,
+    *,
+    radius: float = 2.0e-4,
+    step: float = 5.0e-6,
+    confirm: int = 8,
+) -> tuple[np.ndarray, float]:
+    """The 2D pan to command so that the platform, after its servos round their goals to
+    whole ticks, lands nearest the target pan (m).
+
+    Commanding the target itself leaves the top plate wherever the six rounded goals put it:
+    up to ~0.15 mm off with XL-320 ticks (0.29 deg at a 12.7 mm horn). Searching commanded
+    pans within `radius` (grid `step`), each one's landing point is predicted to first order
+    (the rounding error of the angles through the velocity Jacobian at the target); the
+    `confirm` best are checked with exact forward kinematics. Returns (pan to command,
+    landing error in m; NaN when no pan nearby is reachable)."""
+    from dwellcam.analysis.kinematics import (
+        forward_kinematics,
+        inverse_kinematics,
+        pose_from_offsets,
+        velocity_jacobians,
+    )
+
+    target = np.asarray(target, dtype=float)
+    if not config.quantise:
+        return target.copy(), 0.0
+    axis = np.arange(-radius, radius + step / 2, step)
+    grid = np.stack(np.meshgrid(axis, axis, indexing="ij"), axis=-1).reshape(-1, 2) + target
+    offsets = np.zeros((len(grid), 6))
+    offsets[:, :2] = grid
+    ik = inverse_kinematics(geometry, *pose_from_offsets(geometry, offsets))
+    grid, angles = grid[ik.reachable], ik.angles[ik.reachable]
+    if len(grid) == 0:
+        return target.copy(), float("nan")
+    quantised = quantise_angles(config, angles, geometry.mirrored)
+    R, p = pose_from_offsets(geometry, np.array([*target, 0, 0, 0, 0]))
+    jacobian = velocity_jacobians(geometry, R, p).twist_from_servo
+    landing = grid + (quantised - angles) @ jacobian[3:5].T
+    order = np.argsort(np.linalg.norm(landing - target, axis=1))[:confirm]
+    best, best_error = target.copy(), float("inf")
+    for k in order:
+        fk = forward_kinematics(geometry, quantised[k])
+        error = float(np.linalg.norm(fk.p_BP[:2] - target))
+        if error < best_error:
+            best, best_error = grid[k], error
+    return best, best_error

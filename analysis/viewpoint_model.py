@@ -104,6 +104,14 @@ PIPELINES = {"paper": paper_pipeline, "improved": improved_pipeline}
 class ViewpointModel:
     pipeline: Pipeline
     ranker: Ranker
+    meta: dict = dataclasses.field(default_factory=dict)
+    """What it was trained on, e.g. {"experiments": [1], "demonstrations": 40}."""
+
+    @property
+    def experiment(self) -> int | None:
+        """The paper's experiment (task) the model was trained for, if exactly one."""
+        experiments = self.meta.get("experiments") or []
+        return int(experiments[0]) if len(experiments) == 1 else None
 
     def score(self, image_rgb: np.ndarray) -> tuple[list[Region], np.ndarray]:
         """Regions of an image and their scores (higher: more likely an expert's viewpoint)."""
@@ -120,6 +128,7 @@ class ViewpointModel:
             "version": VERSION,
             "pipeline_yaml": yaml_dump_typed(self.pipeline),
             "ranker": self.ranker.to_dict(),
+            "meta": self.meta,
         }
 
     def save(self, path: str | Path) -> None:
@@ -160,4 +169,7 @@ class ViewpointModel:
                 f"{path}: the ranker uses feature set {ranker.feature_set!r}, the pipeline "
                 f"{pipeline.features!r}"
             )
-        return ViewpointModel(pipeline=pipeline, ranker=ranker)
+        meta = data.get("meta", {})
+        if not isinstance(meta, dict):
+            raise ValueError(f"{path}: field 'meta' must be an object")
+        return ViewpointModel(pipeline=pipeline, ranker=ranker, meta=meta)

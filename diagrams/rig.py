@@ -157,6 +157,9 @@ class RigHandles:
     labels: dict[str, int]
     """Foreign-body name -> render label (simulated camera)."""
     visualizer: MeshcatVisualizer | None
+    outputs: dict = dataclasses.field(default_factory=dict)
+    """Name -> OutputPort of what was exported (color_image_left, label_image_left, ...), for
+    wiring inside the same builder."""
 
 
 def add_twin_and_camera(
@@ -183,7 +186,7 @@ def add_twin_and_camera(
         scene_graph = sprk.scene_graph
         labels = dict(sprk.labels)
 
-    camera_model, X_WC = None, {}
+    camera_model, X_WC, outputs = None, {}, {}
     if isinstance(camera, SimulatedEndoscope):
         camera_model = camera.camera
         endoscope = add_stereo_endoscope(
@@ -196,24 +199,26 @@ def add_twin_and_camera(
         )
         X_WC = endoscope.X_WC
         for eye in ("left", "right"):
-            builder.ExportOutput(endoscope.color_output(eye), f"color_image_{eye}")
-        builder.ExportOutput(endoscope.label_output("left"), "label_image_left")
+            outputs[f"color_image_{eye}"] = endoscope.color_output(eye)
+        outputs["label_image_left"] = endoscope.label_output("left")
     elif isinstance(camera, VideoCaptureCamera):
         camera_model = camera.camera
         capture = builder.AddNamedSystem(
             "video_capture", video_capture_camera_system.VideoCaptureCamera(config=camera)
         )
         ports.append(capture)
-        builder.ExportOutput(capture.GetOutputPort("color_image"), "color_image_left")
+        outputs["color_image_left"] = capture.GetOutputPort("color_image")
         if camera.stereo_split:
-            builder.ExportOutput(capture.GetOutputPort("color_image_right"), "color_image_right")
-        builder.ExportOutput(capture.GetOutputPort("stale"), "camera_stale")
+            outputs["color_image_right"] = capture.GetOutputPort("color_image_right")
+        outputs["camera_stale"] = capture.GetOutputPort("stale")
         X_WC = {"left": camera_model.X_WC(plane_height_W)}
     if "left" in X_WC:
         source = builder.AddNamedSystem(
             "X_WC_left", ConstantValueSource(AbstractValue.Make(RigidTransform(X_WC["left"])))
         )
-        builder.ExportOutput(source.get_output_port(), "X_WC_left")
+        outputs["X_WC_left"] = source.get_output_port()
+    for name, port in outputs.items():
+        builder.ExportOutput(port, name)
 
     visualizer = None
     if show:
@@ -242,4 +247,5 @@ def add_twin_and_camera(
         plane_height_W=plane_height_W,
         labels=labels,
         visualizer=visualizer,
+        outputs=outputs,
     )

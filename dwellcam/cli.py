@@ -17,6 +17,7 @@ SUBCOMMANDS: dict[str, str] = {
     "train": "train a viewpoint model (proposals + features + elastic-net ranker)",
     "evaluate": "evaluate a model on a dataset: MSE, box and rank accuracy, annotated images",
     "reproduce": "the paper's three experiments end to end, beside the paper's figures",
+    "autocam": "the learned ranker moves the camera (simulated or hardware); --evaluate N",
     "bench": "speed figures as ratios against baselines measured in the same run",
 }
 

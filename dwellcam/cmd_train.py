@@ -6,7 +6,7 @@ import argparse
 from pathlib import Path
 
 from dwellcam.analysis.dataset import open_dataset
-from dwellcam.analysis.experiments import extract_candidates, fit_model
+from dwellcam.analysis.experiments import extract_candidates, fit_model, training_meta
 from dwellcam.analysis.viewpoint_model import PIPELINES
 
 
@@ -35,7 +35,7 @@ def run(args: argparse.Namespace) -> int:
     labelled = [c for c in candidates if c.labelled]
     if not labelled:
         raise SystemExit("dwellcam train: no demonstration has labelled candidates (no dwell?)")
-    model = fit_model(pipeline, labelled)
+    model = fit_model(pipeline, labelled, meta=training_meta(labelled))
     model.save(args.out)
     n = sum(len(c.labels) for c in labelled)
     ranker = model.ranker

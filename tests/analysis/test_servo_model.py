@@ -1,52 +1,63 @@
 import math
 
 import numpy as np
-import pytest
 
+from dwellcam.analysis.kinematics import (
+    StewartGeometry,
+    forward_kinematics,
+    inverse_kinematics,
+    pose_from_offsets,
+)
 from dwellcam.analysis.servo_model import (
     ServoModelConfig,
-    angles_to_ticks,
+    best_quantised_pan,
     quantise_angles,
     servo_step,
-    tick_signs,
-    ticks_to_angles,
 )
 
-SIGN = tick_signs([False, True, False, True, False, True])
+MIRRORED = [False, True, False, True, False, True]
 
 
 def test_first_order_response():
     config = ServoModelConfig(quantise=False)
     angles, goal, dt = np.zeros(6), np.full(6, 0.1), 0.001
     for _ in range(round(config.time_constant / dt)):
-        angles = servo_step(config, angles, goal, dt, SIGN)
+        angles = servo_step(config, angles, goal, dt, MIRRORED)
     np.testing.assert_allclose(angles, 0.1 * (1 - math.exp(-1)), rtol=1e-9)
 
 
 def test_speed_limit():
     config = ServoModelConfig(quantise=False, max_speed=1.0)
-    angles = servo_step(config, np.zeros(6), np.full(6, 2.0), 0.01, SIGN)
+    angles = servo_step(config, np.zeros(6), np.full(6, 2.0), 0.01, MIRRORED)
     np.testing.assert_allclose(angles, 0.01)
 
 
-def test_ticks_xl320():
-    config = ServoModelConfig()
-    assert config.tick_size == pytest.approx(math.radians(300 / 1024))
-    np.testing.assert_array_equal(angles_to_ticks(config, np.zeros(6), SIGN), [512] * 6)
-    up = np.full(6, math.radians(30))
-    ticks = angles_to_ticks(config, up, SIGN)
-    np.testing.assert_array_equal(ticks, [614, 410, 614, 410, 614, 410])  # mirrored count down
-    np.testing.assert_allclose(ticks_to_angles(config, ticks, SIGN), up, atol=config.tick_size / 2)
-    np.testing.assert_array_equal(angles_to_ticks(config, np.full(6, 10.0), SIGN), [1023, 0] * 3)
+def test_quantisation_holds_whole_ticks_of_the_model():
+    for ticks, per_rad in (("XL320", 1023 / math.radians(300)), ("XM430", 4096 / (2 * math.pi))):
+        config = ServoModelConfig(ticks=ticks)
+        angles = np.linspace(-1, 1, 6)
+        q = quantise_angles(config, angles, MIRRORED)
+        assert np.all(np.abs(q - angles) <= 0.5 / per_rad + 1e-15)
+        counts = q * per_rad
+        np.testing.assert_allclose(counts, np.round(counts), atol=1e-9)
+    ideal = ServoModelConfig(quantise=False)
+    np.testing.assert_array_equal(quantise_angles(ideal, angles, MIRRORED), angles)
 
 
-def test_quantisation_holds_whole_ticks():
+def test_best_quantised_pan_lands_nearer_than_plain_rounding():
+    geometry = StewartGeometry.sprk()
     config = ServoModelConfig()
-    angles = np.linspace(-1, 1, 6)
-    q = quantise_angles(config, angles, SIGN)
-    assert np.all(np.abs(q - angles) <= config.tick_size / 2 + 1e-15)
-    ticks = (q * SIGN) / config.tick_size
-    np.testing.assert_allclose(ticks, np.round(ticks), atol=1e-9)
-    np.testing.assert_array_equal(
-        quantise_angles(ServoModelConfig(quantise=False), angles, SIGN), angles
-    )
+    rng = np.random.default_rng(1)
+    plain, best = [], []
+    for target in rng.uniform(-0.01, 0.01, (8, 2)):
+        R, p = pose_from_offsets(geometry, np.array([*target, 0, 0, 0, 0]))
+        rounded = quantise_angles(config, inverse_kinematics(geometry, R, p).angles, MIRRORED)
+        plain.append(np.linalg.norm(forward_kinematics(geometry, rounded).p_BP[:2] - target))
+        pan, error = best_quantised_pan(geometry, config, target)
+        R, p = pose_from_offsets(geometry, np.array([*pan, 0, 0, 0, 0]))
+        lands = quantise_angles(config, inverse_kinematics(geometry, R, p).angles, MIRRORED)
+        landed = forward_kinematics(geometry, lands).p_BP[:2]
+        assert np.linalg.norm(landed - target) == error  # the error it reports is real
+        best.append(error)
+    assert max(best) < 7e-5 < max(plain)
+    assert np.mean(best) < 0.8 * np.mean(plain)

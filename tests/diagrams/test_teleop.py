@@ -17,7 +17,11 @@ SCENARIOS = sorted((Path(__file__).parents[2] / "models" / "scenarios").glob("*.
 
 @pytest.mark.parametrize("path", SCENARIOS, ids=lambda p: p.name)
 def test_every_scenario_file_loads(path):
-    scenario = load_scenario(path)
+    """Teleoperation scenarios, and autocam ones (named autocam_*.yaml)."""
+    from dwellcam.diagrams.autocam import load_autocam_scenario
+
+    load = load_autocam_scenario if path.name.startswith("autocam_") else load_scenario
+    scenario = load(path)
     assert scenario.control_period > 0
 
 

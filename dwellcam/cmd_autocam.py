@@ -1,0 +1,122 @@
+"""Let the learned ranker move the camera: propose regions in the endoscope image, score them
+with a trained model, and drive the platform (through the workspace guard) to centre the best
+viewpoint, or tour the top N. Shows the viewpoints and the path in Meshcat and saves the
+annotated first image. With --evaluate N: N new simulated scenes per model's experiment,
+reporting how often the right body is chosen first and centred (within 10 px at 1080p)."""
+
+import argparse
+from pathlib import Path
+
+import numpy as np
+
+from dwellcam.analysis.annotate import write_png
+from dwellcam.analysis.viewpoint_model import ViewpointModel
+from dwellcam.diagrams.autocam import (
+    build_autocam,
+    evaluate_autocam,
+    load_autocam_scenario,
+    run_autocam,
+)
+from dwellcam.models import model_path
+
+DEFAULT_SCENARIO = "scenarios/autocam_sim.yaml"
+EVALUATION_SEEDS = 200_000
+"""Evaluation scenes use scene-generator seeds from here on (recordings use 0 and up)."""
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--model",
+        type=Path,
+        nargs="+",
+        required=True,
+        help="model file(s) from dwellcam train / reproduce",
+    )
+    parser.add_argument(
+        "--scenario",
+        type=Path,
+        default=None,
+        help=f"autocam scenario (default: models/{DEFAULT_SCENARIO})",
+    )
+    parser.add_argument(
+        "--evaluate",
+        type=int,
+        default=0,
+        metavar="N",
+        help="evaluate on N new scenes of each model's experiment",
+    )
+    parser.add_argument(
+        "--experiment",
+        type=int,
+        choices=(1, 2, 3),
+        default=None,
+        help="the experiment of a model file that does not record it",
+    )
+    parser.add_argument("--out", type=Path, default=Path("autocam"), help="output folder")
+    parser.add_argument("--no-meshcat", action="store_true")
+
+
+def run(args: argparse.Namespace) -> int:
+    args.out.mkdir(parents=True, exist_ok=True)
+    models = [ViewpointModel.load(path) for path in args.model]
+    if args.evaluate:
+        return _evaluate(args, models)
+    scenario = load_autocam_scenario(args.scenario or model_path(DEFAULT_SCENARIO))
+    meshcat = None
+    if scenario.visualization.meshcat and not args.no_meshcat:
+        from pydrake.geometry import Meshcat
+
+        meshcat = Meshcat()
+        print(f"Meshcat: {meshcat.web_url()}")
+    with build_autocam(scenario, model=models[0], meshcat=meshcat) as station:
+        result = run_autocam(
+            station,
+            duration=scenario.duration,
+            realtime_rate=scenario.realtime_rate,
+            meshcat=meshcat,
+        )
+    write_png(args.out / "autocam_choice.png", result.annotated)
+    status = result.status
+    for k, stop in enumerate(status.stops):
+        short = 1e3 * stop.pan.shortfall
+        reach = (
+            "reachable" if stop.pan.reachable else f"NOT reachable: clamped, {short:.2f} mm short"
+        )
+        print(
+            f"stop {k}: region {stop.index}, score {stop.score:.3f}, pan "
+            f"{np.round(1e3 * stop.pan.pan, 3).tolist()} mm ({reach})"
+        )
+    if status.corrections:
+        corrections = np.round(1e3 * np.array(status.corrections), 3).tolist()
+        print(f"refinement corrections (mm): {corrections}")
+    image = args.out / "autocam_choice.png"
+    print(f"tour {status.phase} at t = {result.final_time:.2f} s; wrote {image}")
+    return 0
+
+
+def _evaluate(args: argparse.Namespace, models: list[ViewpointModel]) -> int:
+    seeds = list(range(EVALUATION_SEEDS, EVALUATION_SEEDS + args.evaluate))
+    print(
+        f"{'experiment':>10s} {'model':>28s} {'success':>9s} {'right body':>11s} "
+        f"{'centred':>8s} {'median px':>10s}"
+    )
+    for path, model in zip(args.model, models, strict=True):
+        experiment = model.experiment or args.experiment
+        if experiment is None:
+            raise SystemExit(f"{path}: the model does not record its experiment; pass --experiment")
+        trials = evaluate_autocam(model, experiment=experiment, seeds=seeds)
+        success = np.mean([t.success for t in trials])
+        right = np.mean([t.is_target for t in trials])
+        centred = np.mean([t.centred for t in trials])
+        median = np.median([t.error_px for t in trials])
+        print(
+            f"{experiment:>10d} {path.name:>28s} {100 * success:8.1f}% {100 * right:10.1f}% "
+            f"{100 * centred:7.1f}% {median:10.1f}"
+        )
+        for t in trials:
+            if not t.success:
+                print(
+                    f"    failed: seed {t.seed}: chose {t.chosen} (target: {t.is_target}), "
+                    f"{t.error_px:.1f} px"
+                )
+    return 0
