@@ -36,6 +36,9 @@ def make_frames(n_frames: int = 6, *, seed: int = 2024, width_px=1920, height_px
     return frames
 
 
+GOALS = {"improved_median_ms": "<= 15"}
+
+
 def run(*, repeats: int = 20, n_frames: int = 6, seed: int = 2024) -> dict:
     frames = make_frames(n_frames, seed=seed)
     threads = cv2.getNumThreads()

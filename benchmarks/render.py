@@ -83,8 +83,11 @@ def run(
     full_size: tuple[int, int] = (1920, 1080),
     small_size: tuple[int, int] = (384, 216),
     cache_dir: str | None = None,
+    detailed: bool = True,
 ) -> dict:
-    """Times stereo rendering; returns a dict of figures (s, frames/s and ratios)."""
+    """Times stereo rendering; returns a dict of figures (s, frames/s and ratios).
+    detailed=False times only mono and stereo colour at full size and stereo colour at the
+    small size (what `dwellcam bench teleop` reports)."""
     geometry = StewartGeometry.sprk()
     scene = _scene()
     full = EndoscopeCamera().with_size(*full_size)
@@ -116,26 +119,42 @@ def run(
 
     baseline = measure("mono_color_full", full, ["left_color"], eyes=("left",))
     stereo = measure("stereo_color_full", full, ["left_color", "right_color"])
-    measure(
-        "stereo_color_label_full", full, ["left_color", "right_color", "left_label", "right_label"]
-    )
-    measure(
-        "stereo_color_label_depth_full",
-        full,
-        ["left_color", "right_color", "left_label", "right_label", "left_depth", "right_depth"],
-    )
-    measure(
-        "stereo_color_full_renderer_per_eye",
-        full,
-        ["left_color", "right_color"],
-        renderer=RendererConfig(per_eye=True),
-    )
+    if detailed:
+        for key, camera, ports, renderer in (
+            (
+                "stereo_color_label_full",
+                full,
+                ["left_color", "right_color", "left_label", "right_label"],
+                None,
+            ),
+            (
+                "stereo_color_label_depth_full",
+                full,
+                [
+                    "left_color",
+                    "right_color",
+                    "left_label",
+                    "right_label",
+                    "left_depth",
+                    "right_depth",
+                ],
+                None,
+            ),
+            (
+                "stereo_color_full_renderer_per_eye",
+                full,
+                ["left_color", "right_color"],
+                RendererConfig(per_eye=True),
+            ),
+            (
+                "stereo_color_label_small",
+                small,
+                ["left_color", "right_color", "left_label", "right_label"],
+                None,
+            ),
+        ):
+            measure(key, camera, ports, renderer=renderer)
     measure("stereo_color_small", small, ["left_color", "right_color"])
-    measure(
-        "stereo_color_label_small",
-        small,
-        ["left_color", "right_color", "left_label", "right_label"],
-    )
     results["stereo_full_fps"] = 1.0 / stereo
     results["stereo_full_fps_best"] = 1.0 / results["stereo_color_full_min_s"]
     results["stereo_small_fps"] = 1.0 / results["stereo_color_small_s"]

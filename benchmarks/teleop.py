@@ -4,6 +4,8 @@
   diagrams/teleop.py at a 1 kHz control rate without rendering, driven by a scripted master
   that keeps the pedal pressed and moves; the figure is simulated seconds per wall second
   (a ratio against real time, the baseline every hardware run has to keep).
+- render: steady-state stereo colour frames at 1920x1080 and at the tests' 384x216, against
+  one mono 1080p frame (benchmarks/render.py).
 """
 
 import time
@@ -14,7 +16,7 @@ from pydrake.systems.analysis import Simulator
 from dwellcam.analysis.mtm_script import MtmScript
 from dwellcam.diagrams.teleop import Scenario, ScriptedMtm, build_teleop
 
-GOALS = {"loop_realtime_factor_1khz": ">= 10"}
+GOALS = {"loop_realtime_factor_1khz": ">= 10", "stereo_full_fps": ">= 5"}
 
 
 def _loop_realtime_factor(*, control_period: float, duration: float) -> float:

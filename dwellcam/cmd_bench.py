@@ -10,6 +10,8 @@ BENCHMARKS = {
     "kinematics": "batch IK vs a per-pose Python loop; FK time and iterations",
     "teleop": "teleoperation loop real-time factor at 1 kHz; stereo render times",
     "autocam": "latency from a 1080p image to the first platform command",
+    "proposals": "region proposals per 1080p frame: improved vs paper-faithful",
+    "record": "demonstrations per minute with 1 and 2 workers",
 }
 
 
