@@ -21,6 +21,7 @@ given, to the servo angle limits); `ticks_to_angles` is exact.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 
 import numpy as np
@@ -100,6 +101,7 @@ XM430 = ServoModel(
 SERVO_MODELS = {model.name: model for model in (XL320, XM430)}
 
 
+@functools.lru_cache(maxsize=16)
 def servo_model(name: str) -> ServoModel:
     """'XL320' or 'XM430' (case and dashes ignored)."""
     key = name.upper().replace("-", "").replace("_", "")
@@ -109,7 +111,16 @@ def servo_model(name: str) -> ServoModel:
 
 
 def _signs(mirrored) -> np.ndarray:
-    return np.where(np.asarray(mirrored, dtype=bool), -1.0, 1.0)
+    if not isinstance(mirrored, tuple):
+        mirrored = tuple(bool(m) for m in mirrored)
+    return _signs_of(mirrored)
+
+
+@functools.lru_cache(maxsize=64)
+def _signs_of(mirrored: tuple[bool, ...]) -> np.ndarray:
+    signs = np.where(np.asarray(mirrored, dtype=bool), -1.0, 1.0)
+    signs.setflags(write=False)
+    return signs
 
 
 def angles_to_ticks(
@@ -131,12 +142,12 @@ def angles_to_ticks(
       ValueError: non-finite angles (a driver must not send them).
     """
     angles = np.asarray(angles, dtype=float)
-    if not np.all(np.isfinite(angles)):
+    if not np.isfinite(angles).all():
         raise ValueError(f"servo angles must be finite, got {angles.tolist()}")
     if limits is not None:
-        angles = np.clip(angles, limits[0], limits[1])
-    ticks = model.center_ticks + _signs(mirrored) * angles * model.ticks_per_rad
-    return np.clip(np.rint(ticks), 0, model.max_ticks).astype(np.int64)
+        angles = np.minimum(np.maximum(angles, limits[0]), limits[1])
+    ticks = np.rint(model.center_ticks + _signs(mirrored) * angles * model.ticks_per_rad)
+    return np.minimum(np.maximum(ticks, 0), model.max_ticks).astype(np.int64)
 
 
 def ticks_to_angles(model: ServoModel, ticks, mirrored) -> np.ndarray:

@@ -1,11 +1,12 @@
 """CameraClutch: the paper's pedal-gated master-to-platform mapping (section V-B)."""
 
 from pydrake.common.value import AbstractValue
-from pydrake.math import RigidTransform, RollPitchYaw
+from pydrake.math import RigidTransform
 from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
 
 from dwellcam.analysis.clutch import ClutchConfig, ClutchState, PackedClutch
 from dwellcam.analysis.kinematics import StewartGeometry
+from dwellcam.systems.pose_ports import pose_of_offsets
 
 
 class CameraClutch(LeafSystem):
@@ -65,9 +66,8 @@ class CameraClutch(LeafSystem):
         discrete_state.get_mutable_vector(self._state).SetFromVector(self._next.Eval(context))
 
     def _calc_desired(self, context, output) -> None:
-        offsets = self._clutch.offsets(self._next.Eval(context))
         output.set_value(
-            RigidTransform(RollPitchYaw(offsets[3:]), offsets[:3] + [0.0, 0.0, self._home])
+            pose_of_offsets(self._clutch.offsets(self._next.Eval(context)), self._home)
         )
 
     def _calc_engaged(self, context, output: BasicVector) -> None:

@@ -23,7 +23,7 @@ class SimulatedServos(LeafSystem):
     def __init__(self, *, geometry: StewartGeometry, config: ServoModelConfig, period: float):
         super().__init__()
         self._config = config.validate()
-        self._mirrored = list(geometry.mirrored)
+        self._mirrored = tuple(bool(m) for m in geometry.mirrored)
         self._period = period
         self._goals = self.DeclareVectorInputPort("servo_angles_commanded", 6)
         home = inverse_kinematics(geometry, *geometry.home_pose).angles

@@ -2,11 +2,12 @@
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.math import RigidTransform, RollPitchYaw
+from pydrake.math import RigidTransform
 from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
 
 from dwellcam.analysis.guard import GuardConfig, WorkspaceGuardLogic
 from dwellcam.analysis.kinematics import StewartGeometry, offsets_from_pose
+from dwellcam.systems.pose_ports import pose_of_offsets
 
 
 class WorkspaceGuard(LeafSystem):
@@ -64,12 +65,7 @@ class WorkspaceGuard(LeafSystem):
         discrete_state.get_mutable_vector(self._offsets).SetFromVector(self._next.Eval(context)[:6])
 
     def _calc_commanded(self, context, output) -> None:
-        offsets = self._next.Eval(context)
-        output.set_value(
-            RigidTransform(
-                RollPitchYaw(offsets[3:6]), offsets[:3] + [0.0, 0.0, self._geometry.home_height]
-            )
-        )
+        output.set_value(pose_of_offsets(self._next.Eval(context)[:6], self._geometry.home_height))
 
     def _calc_limited(self, context, output: BasicVector) -> None:
         output.SetAtIndex(0, self._next.Eval(context)[6])
