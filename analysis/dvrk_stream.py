@@ -546,6 +546,18 @@ class MtmStreamFilter:
             self._press_edge(now)
         self._refresh(now)
 
+    def advance_would_change(self, now: float) -> bool:
+        """True when ``advance(now)`` would change the output or the status: a debounced
+        press falls due, or the watchdog expires. When False, `advance` only moves the
+        filter's internal clock, so a caller may skip it (and keep its stored copy)."""
+        now = max(now, self._now)
+        if (
+            self._pending_press_since is not None
+            and now - self._pending_press_since >= self.config.press_debounce
+        ):
+            return True
+        return self._stream_alive(now) != self._valid
+
     # ----------------------------------------------------------------------- state
     def _stream_alive(self, now: float) -> bool:
         return self._has_pose and now - self._last_fresh_arrival <= self.config.watchdog_timeout

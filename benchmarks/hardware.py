@@ -1,109 +1,273 @@
-"""End-to-end latency of the hardware path: dVRK datagram in, SPRK firmware frame out.
+"""`dwellcam bench hardware`: dVRK datagram in -> SPRK firmware frame out, through the real
+teleoperation Diagram, on this machine (loopback UDP and a pseudo-terminal).
 
-Setup (all on this machine): a sender process streams sawSocketStreamer ``measured_cp``
-datagrams over UDP 127.0.0.1 at the input rate (100 Hz, the streamer's default, and 1 kHz,
-dVRK teleoperation's rate), after one pedal PRESSED event. The MTM pose alternates between
-two positions ``step_m`` apart every ``step_period``; in between the same pose keeps
-streaming with fresh timestamps. The Diagram is
+The Diagram is exactly what `dwellcam teleop --scenario models/scenarios/hardware_firmware.yaml`
+runs (`run_teleop`, real-time rate 1.0, no Meshcat), with the scenario's UDP addresses moved
+to 127.0.0.1 and its serial port to a pty, and without the camera (not on this path):
 
-    DvrkSocketMtm -> chain -> SprkFirmwareSerial -> pseudo-terminal
+    DvrkSocketMtm -> CameraClutch -> WorkspaceGuard -> SprkFirmwareSerial -> pty
 
-run by a real-time Simulator; a peer process reads the pty master and time-stamps every
-frame (CLOCK_MONOTONIC, shared by the processes). The latency of a step is the time from
-sending its first datagram (loopback delivery is immediate) to the first frame on the wire
-that differs from the frame before it. A step whose change never reaches the wire before
-the next step is a missed frame.
+A sender process plays sawSocketStreamer (``measured_cp`` datagrams at the input rate after
+a camera-pedal PRESSED event); a peer process reads the pty's master side and time-stamps
+every read (CLOCK_MONOTONIC, shared by the processes).
 
-``chain(builder, mtm) -> OutputPort`` builds whatever sits between the MTM source and the
-platform driver and returns the port carrying ``X_BP_commanded``; the default
-`passthrough_chain` maps the MTM translation one to one onto the platform's offset from
-home. The lead's real chain (CameraClutch -> WorkspaceGuard) plugs in here; with a scaled
-clutch choose ``step_m`` so that a step still changes the 0.01 in frame.
+Latency (the figure with the < 2 ms goal). The master rests, then steps, every
+``step_period``, between two poses whose platform targets lie just past a 0.01 in
+quantisation boundary on either side (0.02 mm beyond it, with the clutch's scale and
+180 deg turn applied), so the WorkspaceGuard's first speed-limited step already changes the
+frame: the frame can reflect the step as soon as the datagram is polled. Between steps the
+platform comes to rest, so the 100 Hz rate limiter is idle when a step comes. The latency of
+a step is
 
-Baseline in the same run: the same sender and peer with a plain Python loop instead of the
-Diagram (poll the socket every 1 ms, parse, quantise, rate-limit, write). The ratio
-``diagram / direct`` isolates what Drake's Simulator and the systems cost.
+    (time the peer reads the first frame that differs from the frame before it)
+  - (time the sender called sendto for the step's first datagram),
+
+i.e. arrival of the newest datagram the frame reflects (loopback delivers within tens of
+microseconds) to the frame on the wire; it includes waiting for the next socket poll,
+Drake's Simulator and real-time pacing, the clutch, guard and driver, the write and the pty.
+A step whose change does not reach the wire before the next step is counted in
+``latency_missed_steps``.
+
+Missed frames (goal 0). For ``sustained_duration`` (60 s by default) at 1 kHz input the
+platform target runs round a circle about home (radius 8 mm, 0.045 m/s: below the guard's
+speed limit, and more than one 0.01 in code per 10 ms on some axis), so a changed frame is
+due in every 10 ms slot of the driver's 100 Hz rate limit. A missed frame is a slot without
+one: every gap between consecutive frames on the wire counts round(gap / 10 ms) - 1.
+
+Baseline in the same run: the same processes with a plain Python loop instead of the
+Diagram (poll the socket every 1 ms, the same stream filter, packed clutch, guard logic,
+quantisation and frame scheduler from analysis/, write); the ratios diagram / direct isolate
+what Drake's Simulator, the systems and the real-time pacing cost.
 """
 
 import math
 import multiprocessing
 import socket
 import time
-from collections.abc import Callable
+from pathlib import Path
 
 import numpy as np
 import serial
-from pydrake.common.value import AbstractValue
-from pydrake.math import RigidTransform
-from pydrake.systems.analysis import Simulator
-from pydrake.systems.framework import DiagramBuilder, LeafSystem, OutputPort
 
+from dwellcam.analysis.clutch import PackedClutch
 from dwellcam.analysis.dvrk_stream import MtmStreamFilter
-from dwellcam.analysis.kinematics import StewartGeometry
-from dwellcam.analysis.sprk_firmware import FrameScheduler, quantise_offsets
+from dwellcam.analysis.guard import WorkspaceGuardLogic
+from dwellcam.analysis.kinematics import INCH, StewartGeometry
+from dwellcam.analysis.sprk_firmware import (
+    HOME_FRAME,
+    TRANSLATION_STEP_IN,
+    FrameScheduler,
+    decode_frame,
+    quantise_offsets,
+    split_frames,
+)
 from dwellcam.benchmarks import hardware_peers
-from dwellcam.systems.dvrk_socket_mtm import DvrkSocketMtm, DvrkSocketMtmConfig
-from dwellcam.systems.sprk_firmware_serial import SprkFirmwareSerial, SprkFirmwareSerialConfig
 
+GOALS = {
+    "latency_p99_ms_100hz": "< 2",
+    "latency_p99_ms_1khz": "< 2",
+    "missed_frames_sustained_1khz": "0 (over 60 s)",
+}
+
+SCENARIO = "scenarios/hardware_firmware.yaml"
 _MP = multiprocessing.get_context("spawn")
+_CODE_M = TRANSLATION_STEP_IN * INCH
+"""m per translation code (0.01 in)."""
 
 
-# ------------------------------------------------------------------------- the chain
+def loopback_scenario(pty_path: str, scenario_file: Path | None = None):
+    """The shipped hardware scenario with its ports on 127.0.0.1 (ephemeral) and the pty,
+    no camera and no Meshcat."""
+    from dwellcam.diagrams.teleop import load_scenario
+    from dwellcam.models import model_path
+
+    scenario = load_scenario(scenario_file or model_path(SCENARIO))
+    scenario.mtm.pose_address = "127.0.0.1:0"
+    scenario.mtm.button_address = "127.0.0.1:0"
+    scenario.platform.port = pty_path
+    scenario.camera = None
+    scenario.visualization.meshcat = False
+    return scenario
 
 
-class _PassThrough(LeafSystem):
-    """X_BP_commanded = home + the MTM translation (a stand-in for clutch and guard)."""
-
-    def __init__(self, home_height: float):
-        super().__init__()
-        self._home = np.array([0.0, 0.0, home_height])
-        self._input = self.DeclareAbstractInputPort("X_MwM", AbstractValue.Make(RigidTransform()))
-        self.DeclareAbstractOutputPort(
-            "X_BP_commanded", lambda: AbstractValue.Make(RigidTransform()), self._calc
-        )
-
-    def _calc(self, context, output):
-        X_MwM = self._input.Eval(context)
-        output.set_value(RigidTransform(self._home + X_MwM.translation()))
-
-
-def passthrough_chain(builder: DiagramBuilder, mtm: DvrkSocketMtm) -> OutputPort:
-    """The default chain: MTM translation -> platform offset, one to one."""
-    passthrough = builder.AddSystem(_PassThrough(StewartGeometry.sprk().home_height))
-    builder.Connect(mtm.GetOutputPort("X_MwM"), passthrough.get_input_port())
-    return passthrough.get_output_port()
+def stimulus_params(scenario, kind: str, *, step_period: float = 0.06) -> dict:
+    """The sender's parameters (see hardware_peers.master_path) for the scenario's clutch."""
+    clutch = scenario.clutch
+    params = {
+        "p0": [0.1, -0.05, 0.02],
+        "R_MwSw": clutch.R_SwMw.T.tolist(),
+        "scale": clutch.scale,
+    }
+    if kind == "steps":
+        # Just past the boundaries between codes 50|51 and 54|55 (x), on opposite sides.
+        params["low"] = [0.5 * _CODE_M - 2e-5, 0.0, 0.0]
+        params["high"] = [4.5 * _CODE_M + 2e-5, 0.0, 0.0]
+        params["step_period"] = step_period
+    else:
+        params["radius"] = 0.008
+        params["speed"] = 0.045
+    return params
 
 
 # ---------------------------------------------------------------- helper processes
 
 
+def _start_peer():
+    path_queue, chunk_queue, stop = _MP.Queue(), _MP.Queue(), _MP.Event()
+    peer = _MP.Process(
+        target=hardware_peers.peer_main, args=(path_queue, stop, chunk_queue), daemon=True
+    )
+    peer.start()
+    return peer, path_queue.get(timeout=30), chunk_queue, stop
+
+
+def _stop_peer(peer, chunk_queue, stop):
+    time.sleep(0.05)
+    stop.set()
+    chunks = chunk_queue.get(timeout=30)
+    peer.join(timeout=10)
+    return chunks
+
+
+def _sender_entry(address_queue, rate_hz, kind, params, duration, out):
+    pose_address, button_address = address_queue.get(timeout=60)
+    hardware_peers.sender_main(pose_address, button_address, rate_hz, kind, params, duration, out)
+
+
+def _start_sender(rate_hz, kind, params, duration):
+    """Starts the sender process at once (its imports take a while); it begins streaming
+    when the addresses are put into the returned queue."""
+    address_queue, out = _MP.Queue(), _MP.Queue()
+    process = _MP.Process(
+        target=_sender_entry,
+        args=(address_queue, rate_hz, kind, params, duration, out),
+        daemon=True,
+    )
+    process.start()
+    return process, address_queue, out
+
+
 def _frames(chunks) -> list[tuple[float, bytes]]:
+    """(read time, frame) for every whole frame on the wire."""
     frames, tail = [], b""
     for t, data in chunks:
-        stream = tail + data
-        i = 0
-        while i < len(stream):
-            if stream[i : i + 1] == b"h":
-                frames.append((t, b"h"))
-                i += 1
-            elif stream[i : i + 1] == b"a" and len(stream) - i >= 13:
-                frames.append((t, stream[i : i + 13]))
-                i += 13
-            else:
-                break
-        tail = stream[i:]
+        complete, tail = split_frames(tail + data)
+        frames.extend((t, frame) for frame in complete)
     return frames
 
 
-def _step_latencies(steps, frames, step_period):
-    """Per step: time to the first frame that differs from its predecessor."""
-    pose_frames = [(t, f) for t, f in frames if f != b"h"]
-    changes = [
-        t for (t, f), (_, g) in zip(pose_frames[1:], pose_frames[:-1], strict=False) if f != g
-    ]
-    latencies, missed = [], 0
-    j = 0
-    for step_time in steps[1:]:  # the first "step" is the stream's start
+def _stream_time(rate_hz: float, duration: float) -> float:
+    """s the sender streams: 20 poses at rest, a press, 50 ms of rest, the stimulus."""
+    return 20.0 / rate_hz + 0.05 + duration
+
+
+# ------------------------------------------------------------------------ the runs
+
+
+def _diagram_run(rate_hz, kind, duration, *, step_period=0.06) -> dict:
+    """One run of `run_teleop` against the sender and the pty peer."""
+    from dwellcam.diagrams.teleop_run import run_teleop
+
+    peer, path, chunk_queue, stop = _start_peer()
+    scenario = loopback_scenario(path)
+    params = stimulus_params(scenario, kind, step_period=step_period)
+    sender, address_queue, sent_queue = _start_sender(rate_hz, kind, params, duration)
+
+    def go(station, _diagram):
+        mtm = station.diagram.GetSubsystemByName("mtm")
+        address_queue.put((mtm.pose_address, mtm.button_address))
+
+    cpu = time.process_time()
+    result = run_teleop(
+        scenario,
+        meshcat=None,
+        duration=_stream_time(rate_hz, duration) + 2.0,  # the sender's start-up, and slack
+        on_station=go,
+    )
+    cpu = time.process_time() - cpu
+    sent = sent_queue.get(timeout=30)
+    sender.join(timeout=10)
+    chunks = _stop_peer(peer, chunk_queue, stop)
+    return {
+        "sent": sent,
+        "frames": _frames(chunks),
+        "realtime_rate": result.simulated_time / result.wall_time,
+        "cpu_fraction": cpu / result.wall_time,
+        "scenario": scenario,
+    }
+
+
+def _direct_run(rate_hz, kind, duration, *, step_period=0.06) -> dict:
+    """The same chain without Drake: a 1 ms loop around the same analysis/ code."""
+    peer, path, chunk_queue, stop = _start_peer()
+    scenario = loopback_scenario(path)
+    params = stimulus_params(scenario, kind, step_period=step_period)
+    sender, address_queue, sent_queue = _start_sender(rate_hz, kind, params, duration)
+    geometry = StewartGeometry.sprk()
+    sockets = []
+    for _ in range(2):
+        sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        sock.bind(("127.0.0.1", 0))
+        sock.setblocking(False)
+        sockets.append(sock)
+    port = serial.serial_for_url(path, baudrate=57600, timeout=0, write_timeout=0.05)
+    port.write(HOME_FRAME)
+    stream_filter = MtmStreamFilter(scenario.mtm.stream_config())
+    clutch = PackedClutch(scenario.clutch)
+    clutch_state = clutch.initial_vector()
+    guard = WorkspaceGuardLogic(geometry=geometry, config=scenario.guard)
+    guard_state = np.zeros(6)
+    scheduler = FrameScheduler(max_rate_hz=scenario.platform.max_rate_hz, keepalive_period=0.0)
+    scheduler.sent(time.monotonic(), HOME_FRAME)
+    address_queue.put(tuple(s.getsockname()[:2] for s in sockets))
+    end = time.monotonic() + _stream_time(rate_hz, duration) + 2.0
+    dt = scenario.control_period
+    tick = time.monotonic()
+    while time.monotonic() < end:
+        for sock in sockets:
+            while True:
+                try:
+                    data = sock.recv(65537)
+                except BlockingIOError:
+                    break
+                stream_filter.feed(time.monotonic(), data)
+        now = time.monotonic()
+        stream_filter.advance(now)
+        out = stream_filter.output
+        T = np.eye(4)
+        T[:3, :3], T[:3, 3] = out.R_MwM, out.p_MwM
+        clutch_state = clutch.step(
+            clutch_state, T, pedal_pressed=out.pedal_pressed, valid=out.valid
+        )
+        guard_state, _ = guard.step(clutch.offsets(clutch_state), guard_state, dt)
+        frame = quantise_offsets(guard_state).command.frame()
+        if scheduler.decide(now, frame):
+            port.write(frame)
+            scheduler.sent(now, frame)
+        tick += dt
+        pause = tick - time.monotonic()
+        if pause > 0:
+            time.sleep(pause)
+    port.write(HOME_FRAME)
+    port.close()
+    for sock in sockets:
+        sock.close()
+    sent = sent_queue.get(timeout=30)
+    sender.join(timeout=10)
+    chunks = _stop_peer(peer, chunk_queue, stop)
+    return {"sent": sent, "frames": _frames(chunks), "scenario": scenario}
+
+
+# ---------------------------------------------------------------------- the figures
+
+
+def step_latencies(steps: list[float], frames, step_period: float) -> tuple[np.ndarray, int]:
+    """Per step after the first (the stimulus's start): time to the first pose frame that
+    differs from the pose frame before it; and the steps without one within a period."""
+    pose = [(t, f) for t, f in frames if f != HOME_FRAME]
+    changes = [t for (t, f), (_, g) in zip(pose[1:], pose[:-1], strict=False) if f != g]
+    latencies, missed, j = [], 0, 0
+    for step_time in steps[1:]:
         while j < len(changes) and changes[j] < step_time:
             j += 1
         if j < len(changes) and changes[j] - step_time < step_period:
@@ -114,177 +278,100 @@ def _step_latencies(steps, frames, step_period):
     return np.array(latencies), missed
 
 
-# ------------------------------------------------------------------------- the runs
+def missed_slots(times: np.ndarray, period: float) -> int:
+    """Slots of the rate limit without a frame: sum over gaps of round(gap / period) - 1."""
+    if len(times) < 2:
+        return 0
+    gaps = np.diff(times)
+    return int(np.maximum(np.rint(gaps / period) - 1, 0).sum())
 
 
-def _start_helpers():
-    path_queue, chunk_queue, stop = _MP.Queue(), _MP.Queue(), _MP.Event()
-    peer = _MP.Process(
-        target=hardware_peers.peer_main, args=(path_queue, stop, chunk_queue), daemon=True
-    )
-    peer.start()
-    return peer, path_queue.get(timeout=20), chunk_queue, stop
+def outside_box(frames, half_range) -> int:
+    """Pose frames whose decoded offset is outside the guard's box (+ half a code)."""
+    high = np.asarray(half_range[:3]) + 0.5 * _CODE_M
+    bad = 0
+    for _, frame in frames:
+        if frame == HOME_FRAME:
+            continue
+        offset = decode_frame(frame).translation_m
+        bad += int(np.any(np.abs(offset) > high + 1e-12))
+    return bad
 
 
-def _run_sender(address, rate_hz, duration, step_period, step_m, ramp_speed=0.0):
-    out = _MP.Queue()
-    sender = _MP.Process(
-        target=hardware_peers.sender_main,
-        args=(address, rate_hz, duration, step_period, step_m, ramp_speed, out),
-        daemon=True,
-    )
-    sender.start()
-    return sender, out
-
-
-def _diagram_run(chain, rate_hz, duration, step_period, step_m, ramp_speed=0.0):
-    peer, path, chunks_out, stop = _start_helpers()
-    builder = DiagramBuilder()
-    mtm = builder.AddSystem(DvrkSocketMtm(config=DvrkSocketMtmConfig(pose_address="127.0.0.1:0")))
-    command = chain(builder, mtm)
-    driver = builder.AddSystem(
-        SprkFirmwareSerial(config=SprkFirmwareSerialConfig(port=path, keepalive_period=0.0))
-    )
-    builder.Connect(command, driver.GetInputPort("X_BP_commanded"))
-    simulator = Simulator(builder.Build())
-    simulator.set_target_realtime_rate(1.0)
-    simulator.Initialize()
-    sender, sent_out = _run_sender(
-        mtm.pose_address, rate_hz, duration, step_period, step_m, ramp_speed
-    )
-    wall = time.monotonic()
-    while sender.is_alive() or sent_out.empty():
-        simulator.AdvanceTo(simulator.get_context().get_time() + 0.05)
-        if time.monotonic() - wall > duration + 10:
-            break
-    simulator.AdvanceTo(simulator.get_context().get_time() + 0.1)
-    sent = sent_out.get(timeout=10)
-    sender.join(timeout=5)
-    context = driver.GetMyContextFromRoot(simulator.get_context())
-    status = driver.GetOutputPort("status").Eval(context)
-    mtm_status = mtm.GetOutputPort("status").Eval(mtm.GetMyContextFromRoot(simulator.get_context()))
-    driver.close()
-    mtm.close()
-    time.sleep(0.05)
-    stop.set()
-    chunks = chunks_out.get(timeout=10)
-    peer.join(timeout=5)
-    realtime = simulator.get_actual_realtime_rate()
-    return sent, _frames(chunks), status, mtm_status, realtime
-
-
-def _direct_run(rate_hz, duration, step_period, step_m):
-    """The same path without Drake: a 1 ms polling loop around the same analysis code."""
-    peer, path, chunks_out, stop = _start_helpers()
-    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    sock.bind(("127.0.0.1", 0))
-    sock.setblocking(False)
-    port = serial.serial_for_url(path, baudrate=57600, timeout=0, write_timeout=0.05)
-    port.write(b"h")
-    stream_filter = MtmStreamFilter()
-    scheduler = FrameScheduler(max_rate_hz=100.0, keepalive_period=0.0)
-    scheduler.sent(time.monotonic(), b"h")
-    sender, sent_out = _run_sender(sock.getsockname(), rate_hz, duration, step_period, step_m)
-    while sender.is_alive() or sent_out.empty():
-        while True:
-            try:
-                data = sock.recv(65537)
-            except BlockingIOError:
-                break
-            stream_filter.feed(time.monotonic(), data)
-        now = time.monotonic()
-        stream_filter.advance(now)
-        p = stream_filter.output.p_MwM
-        frame = quantise_offsets([p[0], p[1], p[2], 0.0, 0.0, 0.0]).command.frame()
-        if scheduler.decide(now, frame):
-            port.write(frame)
-            scheduler.sent(now, frame)
-        time.sleep(0.001)
-    sent = sent_out.get(timeout=10)
-    sender.join(timeout=5)
-    port.close()
-    sock.close()
-    time.sleep(0.05)
-    stop.set()
-    chunks = chunks_out.get(timeout=10)
-    peer.join(timeout=5)
-    return sent, _frames(chunks)
-
-
-def _summary(latencies: np.ndarray) -> dict:
+def _percentiles(latencies: np.ndarray, prefix: str, suffix: str) -> dict:
     if latencies.size == 0:
-        return {"p50_ms": math.nan, "p99_ms": math.nan, "max_ms": math.nan}
+        values = (math.nan, math.nan, math.nan)
+    else:
+        ms = latencies * 1e3
+        values = (float(np.percentile(ms, 50)), float(np.percentile(ms, 99)), float(ms.max()))
     return {
-        "p50_ms": float(np.percentile(latencies, 50) * 1e3),
-        "p99_ms": float(np.percentile(latencies, 99) * 1e3),
-        "max_ms": float(latencies.max() * 1e3),
+        f"{prefix}{name}_ms_{suffix}": v
+        for name, v in zip(("p50", "p99", "max"), values, strict=True)
     }
 
 
 def run(
     *,
     rates_hz: tuple[float, ...] = (100.0, 1000.0),
-    duration: float = 3.0,
-    step_period: float = 0.05,
-    step_m: float = 0.005,
-    ramp_speed: float = 0.05,
-    chain: Callable[[DiagramBuilder, DvrkSocketMtm], OutputPort] = passthrough_chain,
+    latency_duration: float = 20.0,
+    sustained_duration: float = 60.0,
+    step_period: float = 0.06,
     baseline: bool = True,
+    quick: bool = False,
 ) -> dict:
-    """Latency figures per input rate (see the module docstring for the method).
-
-    Returns a dict keyed by input rate (Hz) with, for the Diagram: datagrams sent, steps,
-    frames on the wire, latency p50/p99/max (ms), missed steps, realtime rate reached,
-    rejected datagrams; and, when ``baseline``, the direct loop's latencies and the ratios
-    diagram/direct of p50 and p99. A second run per rate streams a triangle wave at
-    ``ramp_speed`` (m/s, amplitude ``step_m``; with the pass-through chain 0.05 m/s moves
-    the frame by 0.02 in per 10 ms) and reports the sustained frame rate against the
-    100 Hz cap and the 10 ms slots without a frame (``ramp_missed_slots``); 0 disables it.
-    """
-    results: dict = {"duration_s": duration, "step_period_s": step_period, "step_m": step_m}
+    """The figures (see the module docstring). ``quick`` shortens every run to a few seconds
+    (for a smoke test; the sustained figure is then not over 60 s)."""
+    if quick:
+        latency_duration, sustained_duration = min(latency_duration, 3.0), 5.0
+    figures: dict = {}
     for rate in rates_hz:
-        sent, frames, status, mtm_status, realtime = _diagram_run(
-            chain, rate, duration, step_period, step_m
-        )
-        latencies, missed = _step_latencies(sent["steps"], frames, step_period)
-        figures = {
-            "datagrams_sent": sent["datagrams"],
-            "poses_accepted": mtm_status.poses_accepted,
-            "datagrams_rejected": mtm_status.total_rejected,
-            "steps": len(sent["steps"]) - 1,
-            "frames_on_wire": len(frames),
-            "frames_written": status.frames_written,
-            "missed_frames": missed,
-            "realtime_rate": realtime,
-            **{f"latency_{k}": v for k, v in _summary(latencies).items()},
-        }
+        suffix = "1khz" if rate == 1000 else f"{int(rate)}hz"
+        run_ = _diagram_run(rate, "steps", latency_duration, step_period=step_period)
+        latencies, missed = step_latencies(run_["sent"]["steps"], run_["frames"], step_period)
+        figures[f"latency_steps_{suffix}"] = len(run_["sent"]["steps"]) - 1
+        figures.update(_percentiles(latencies, "latency_", suffix))
+        figures[f"latency_missed_steps_{suffix}"] = missed
+        figures[f"realtime_rate_{suffix}"] = run_["realtime_rate"]
+        figures[f"cpu_fraction_{suffix}"] = run_["cpu_fraction"]
         if baseline:
-            sent_direct, frames_direct = _direct_run(rate, duration, step_period, step_m)
-            direct, direct_missed = _step_latencies(
-                sent_direct["steps"], frames_direct, step_period
+            direct = _direct_run(rate, "steps", latency_duration, step_period=step_period)
+            direct_latencies, _ = step_latencies(
+                direct["sent"]["steps"], direct["frames"], step_period
             )
-            summary = _summary(direct)
-            figures.update({f"direct_latency_{k}": v for k, v in summary.items()})
-            figures["direct_missed_frames"] = direct_missed
-            figures["ratio_p50_diagram_vs_direct"] = figures["latency_p50_ms"] / summary["p50_ms"]
-            figures["ratio_p99_diagram_vs_direct"] = figures["latency_p99_ms"] / summary["p99_ms"]
-        if ramp_speed > 0:
-            sent, frames, _, _, _ = _diagram_run(
-                chain, rate, duration, step_period, step_m, ramp_speed
-            )
-            window = [t for t, f in frames if f != b"h" and sent["start"] <= t <= sent["end"]]
-            span = sent["end"] - sent["start"]
-            figures["ramp_frames_per_s"] = len(window) / span
-            figures["ramp_missed_slots"] = max(0, int(span * 100.0) - len(window))
-            if len(window) > 2:
-                gaps = np.diff(window) * 1e3
-                figures["ramp_frame_interval_p50_ms"] = float(np.percentile(gaps, 50))
-                figures["ramp_frame_interval_p99_ms"] = float(np.percentile(gaps, 99))
-        results[int(rate)] = figures
-    return results
+            summary = _percentiles(direct_latencies, "direct_latency_", suffix)
+            figures.update(summary)
+            for p in ("p50", "p99"):
+                figures[f"ratio_{p}_diagram_vs_direct_{suffix}"] = (
+                    figures[f"latency_{p}_ms_{suffix}"] / summary[f"direct_latency_{p}_ms_{suffix}"]
+                )
+    run_ = _diagram_run(1000.0, "circle", sustained_duration)
+    scenario = run_["scenario"]
+    period = 1.0 / scenario.platform.max_rate_hz
+    sent = run_["sent"]
+    times = np.array(
+        [
+            t
+            for t, f in run_["frames"]
+            if f != HOME_FRAME and sent["start"] + 0.5 <= t <= sent["end"]
+        ]
+    )
+    figures["sustained_duration_s"] = float(sent["end"] - sent["start"])
+    figures["sustained_datagrams"] = sent["datagrams"]
+    figures["sustained_frames_per_s"] = len(times) / max(sent["end"] - sent["start"] - 0.5, 1e-9)
+    figures["missed_frames_sustained_1khz"] = missed_slots(times, period)
+    if len(times) > 2:
+        gaps = np.diff(times) * 1e3
+        figures["sustained_frame_interval_p50_ms"] = float(np.percentile(gaps, 50))
+        figures["sustained_frame_interval_min_ms"] = float(gaps.min())
+        figures["sustained_frame_interval_max_ms"] = float(gaps.max())
+    figures["sustained_frames_outside_box"] = outside_box(run_["frames"], scenario.guard.half_range)
+    figures["sustained_realtime_rate"] = run_["realtime_rate"]
+    figures["sustained_cpu_fraction"] = run_["cpu_fraction"]
+    return figures
 
 
 if __name__ == "__main__":  # pragma: no cover - manual use
     import json
+    import sys
 
-    print(json.dumps(run(), indent=2))
+    print(json.dumps(run(quick="--quick" in sys.argv), indent=2))

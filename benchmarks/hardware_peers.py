@@ -1,9 +1,12 @@
 """Helper processes for benchmarks/hardware.py (no Drake import: they start fast).
 
-`sender_main` plays the dVRK (UDP datagrams at a fixed rate); `peer_main` plays the SPRK's
-serial port (a pty whose master side is time-stamped). Both report through queues.
+`sender_main` plays the dVRK's sawSocketStreamer (UDP datagrams at a fixed rate, after a
+camera-pedal press); `peer_main` plays the SPRK's serial port (a pty whose master side is
+read and time-stamped as soon as bytes arrive). Both report through queues. Times are
+time.monotonic() (CLOCK_MONOTONIC, shared by the processes of one machine).
 """
 
+import math
 import os
 import select
 import socket
@@ -15,51 +18,75 @@ import numpy as np
 from dwellcam.analysis.dvrk_stream import make_button_datagram, make_pose_datagram
 
 
-def sender_main(address, rate_hz, duration, step_period, step_m, ramp_speed, out):
-    """Streams datagrams; reports the send time of each step's first datagram. With
-    ``ramp_speed`` (m/s) > 0 the x translation is a triangle wave of that speed and
-    amplitude ``step_m`` instead of steps."""
+def master_path(kind: str, params: dict, t: float) -> tuple[np.ndarray, int]:
+    """The master translation (m, in Mw) at t s after the stimulus starts, and a level that
+    changes exactly when the stimulus steps ("steps": 0/1; "circle": always 0).
+
+    params: "p0" (3,) master position at the press; "R_MwSw" (3, 3) the inverse of the
+    clutch's platform-from-master rotation; "scale"; and for "steps": "low", "high" (3,)
+    platform offsets (m) and "step_period" (s); for "circle": "radius" (m) and "speed"
+    (m/s) of the platform's circle about home.
+    """
+    p0, R_MwSw, scale = (np.asarray(params[k], dtype=float) for k in ("p0", "R_MwSw", "scale"))
+    if kind == "steps":
+        level = int(t // params["step_period"]) % 2
+        offset = np.asarray(params["high" if level else "low"], dtype=float)
+    elif kind == "circle":
+        level = 0
+        w = params["speed"] / params["radius"]
+        offset = params["radius"] * np.array([math.cos(w * t), math.sin(w * t), 0.0])
+    else:
+        raise ValueError(f"unknown stimulus {kind!r}")
+    return p0 + R_MwSw @ offset / scale, level
+
+
+def sender_main(pose_address, button_address, rate_hz, kind, params, duration, out):
+    """Streams poses at rate_hz: 20 at rest, a pedal press, 50 ms of rest, then `kind`'s
+    motion for `duration` s. Reports the send time (before sendto) of the first datagram of
+    every level change, the number of datagrams, and the stimulus's start and end."""
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     R = np.eye(3)
-    base = np.array([-0.5 * step_m, 0.0, 0.0])
-    t0 = time.monotonic()
-    # A few poses, then the pedal press, then the stepping stream.
-    for k in range(20):
-        sock.sendto(make_pose_datagram(R, base, 1000.0 + k / rate_hz), address)
-        time.sleep(1.0 / rate_hz)
-    sock.sendto(make_button_datagram("PRESSED", 1000.5), address)
-    time.sleep(0.05)
     period = 1.0 / rate_hz
+    p0 = np.asarray(params["p0"], dtype=float)
+    stamp = 1000.0
+    for _ in range(20):
+        stamp += period
+        sock.sendto(make_pose_datagram(R, p0, stamp), pose_address)
+        time.sleep(period)
+    sock.sendto(make_button_datagram("PRESSED", stamp), button_address)
+    rest_end = time.monotonic() + 0.05
+    while time.monotonic() < rest_end:
+        stamp += period
+        sock.sendto(make_pose_datagram(R, p0, stamp), pose_address)
+        time.sleep(period)
     start = time.monotonic()
-    steps = []
+    steps: list[float] = []
+    last_level = None
     k = 0
-    last_level = -1
     while True:
         target = start + k * period
         now = time.monotonic()
-        if target - now > 0:
+        if target > now:
             time.sleep(target - now)
         now = time.monotonic()
         if now - start >= duration:
             break
-        if ramp_speed > 0:
-            phase = ((now - start) * ramp_speed / step_m) % 2.0
-            level = 0
-            p = base + np.array([step_m * (phase if phase < 1 else 2 - phase), 0.0, 0.0])
-        else:
-            level = int((now - start) // step_period) % 2
-            p = base + np.array([level * step_m, 0.0, 0.0])
-        sock.sendto(make_pose_datagram(R, p, 1001.0 + k * period), address)
+        p, level = master_path(kind, params, now - start)
+        stamp += period
+        data = make_pose_datagram(R, p, stamp)
+        sent = time.monotonic()
+        sock.sendto(data, pose_address)
         if level != last_level:
-            steps.append(time.monotonic())
+            steps.append(sent)
             last_level = level
         k += 1
-    out.put({"steps": steps, "datagrams": k, "t0": t0, "start": start, "end": time.monotonic()})
+    out.put({"steps": steps, "datagrams": k, "start": start, "end": time.monotonic()})
     sock.close()
 
 
 def peer_main(path_out, stop, out):
-    """Opens a pty, publishes the slave path, time-stamps every read until told to stop."""
+    """Opens a pty, publishes the slave's path, time-stamps every read until told to stop;
+    reports [(time, bytes), ...]."""
     master, slave = os.openpty()
     tty.setraw(slave)
     path_out.put(os.ttyname(slave))

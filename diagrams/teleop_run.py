@@ -3,10 +3,19 @@ Meshcat stop button; optional Meshcat recording (self-contained HTML) and left-c
 
 On every way out (the end, Ctrl-C, an exception) the platform is left holding its last safe
 command (the Diagram simply stops stepping), and the hardware ports are closed, which homes
-the platform first when the driver is configured so (`home_on_exit`)."""
+the platform first when the driver is configured so (`home_on_exit`); a further Ctrl-C
+while they close is held back until they are closed.
+
+Real time: with ``realtime_rate`` 1.0 Drake's Simulator paces the periodic events (the
+socket polls, the control ticks, the serial writes) on the wall clock. Before the run the
+objects built so far are frozen out of the garbage collector (`gc.freeze`): its full passes
+over pydrake's many objects otherwise stall the loop for 20-40 ms."""
 
 import dataclasses
+import gc
 import logging
+import signal
+import threading
 import time
 from pathlib import Path
 
@@ -51,7 +60,7 @@ def run_teleop(
     """
     duration = scenario.duration if duration is None else duration
     station = build_teleop(scenario, meshcat=meshcat)
-    with station:
+    try:
         builder = DiagramBuilder()
         builder.AddNamedSystem("station", station.diagram)
         writer = None
@@ -73,6 +82,10 @@ def run_teleop(
             on_station(station, diagram)
         simulator = Simulator(diagram)
         simulator.set_target_realtime_rate(scenario.realtime_rate)
+        # Everything built so far lives as long as the run: keep it out of the garbage
+        # collector's full passes (see the module docstring).
+        gc.collect()
+        gc.freeze()
         simulator.Initialize()
         if meshcat is not None:
             meshcat.AddButton(STOP_BUTTON)
@@ -102,6 +115,25 @@ def run_teleop(
                 meshcat.DeleteButton(STOP_BUTTON, strict=False)
         _log.info("stopped by %s at t = %.3f s", stopped_by, context.get_time())
         return RunResult(simulated_time=context.get_time(), wall_time=wall, stopped_by=stopped_by)
+    finally:
+        gc.unfreeze()
+        _close_deferring_ctrl_c(station)
+
+
+def _close_deferring_ctrl_c(station: TeleopStation) -> None:
+    """Closes the station's ports (homing the platform) with a further Ctrl-C held back
+    until they are closed, then delivered; signals exist only in the main thread."""
+    if threading.current_thread() is not threading.main_thread():
+        station.close()
+        return
+    pending = []
+    previous = signal.signal(signal.SIGINT, lambda *_: pending.append(True))
+    try:
+        station.close()
+    finally:
+        signal.signal(signal.SIGINT, signal.default_int_handler if previous is None else previous)
+    if pending:
+        raise KeyboardInterrupt
 
 
 def _output_names(station: TeleopStation) -> set[str]:

@@ -9,6 +9,7 @@ from pathlib import Path
 BENCHMARKS = {
     "kinematics": "batch IK vs a per-pose Python loop; FK time and iterations",
     "teleop": "teleoperation loop real-time factor at 1 kHz; stereo render times",
+    "hardware": "dVRK datagram -> SPRK serial frame latency (p50/p99) and missed frames, loopback",
 }
 
 

@@ -1,8 +1,9 @@
 """CameraClutch: the paper's pedal-gated master-to-platform mapping (section V-B)."""
 
+import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform, RollPitchYaw
-from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
+from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem, ValueProducer
 
 from dwellcam.analysis.clutch import ClutchConfig, ClutchState, PackedClutch
 from dwellcam.analysis.kinematics import StewartGeometry
@@ -23,7 +24,8 @@ class CameraClutch(LeafSystem):
     A discrete system x[k+1] = step(x[k], u[k]) with the outputs read off x[k+1], so the
     present inputs show at the outputs without a period of delay: the step is computed once
     (a cache entry) for the outputs and stored by the periodic update every `period` s. The
-    state is analysis/clutch.py's PackedClutch vector.
+    state is analysis/clutch.py's PackedClutch vector. An update that would store the value
+    already stored does nothing (EventStatus.DidNothing), so a resting rig recomputes nothing.
     """
 
     def __init__(self, *, config: ClutchConfig, geometry: StewartGeometry, period: float):
@@ -61,8 +63,12 @@ class CameraClutch(LeafSystem):
             )
         )
 
-    def _update(self, context, discrete_state) -> None:
-        discrete_state.get_mutable_vector(self._state).SetFromVector(self._next.Eval(context))
+    def _update(self, context, discrete_state):
+        new = self._next.Eval(context)
+        if np.array_equal(new, context.get_discrete_state(self._state).get_value()):
+            return EventStatus.DidNothing()  # steady: keep the caches computed from the state
+        discrete_state.get_mutable_vector(self._state).SetFromVector(new)
+        return EventStatus.Succeeded()
 
     def _calc_desired(self, context, output) -> None:
         offsets = self._clutch.offsets(self._next.Eval(context))

@@ -2,11 +2,16 @@
 
 The system binds non-blocking UDP sockets (the pose stream, and optionally a separate
 pedal/button stream) when it is constructed, and drains them in a periodic unrestricted
-update (default every 1 ms). Every datagram goes through the pure `MtmStreamFilter`
-(analysis/dvrk_stream.py: validation, watchdog, pedal debounce), which is the system's
-abstract state. Arrival times come from the receiver's monotonic clock (``clock``,
-time.monotonic by default), not from the Context time: the watchdog measures real packet
-arrival, which is what matters when the Diagram runs against hardware.
+update (default every 1 ms; ``poll_offset`` sets its phase). Every datagram goes through
+the pure `MtmStreamFilter` (analysis/dvrk_stream.py: validation, watchdog, pedal
+debounce), which is the system's abstract state. Arrival times come from the receiver's
+monotonic clock (``clock``, time.monotonic by default), not from the Context time: the
+watchdog measures real packet arrival, which is what matters when the Diagram runs against
+hardware. With the default clock each datagram is timed by the kernel's arrival stamp
+(``kernel_timestamps``), so a stall of this process is not mistaken for a silent dVRK. A
+poll that finds no datagram and no timer falling due (watchdog, debounce) leaves the state
+untouched (EventStatus.DidNothing), so what downstream systems computed from it stays
+cached.
 
 Ports (outputs only):
 
@@ -27,12 +32,14 @@ import contextlib
 import dataclasses
 import logging
 import socket
+import struct
+import sys
 import time
 from collections.abc import Callable
 
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform, RotationMatrix
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem
 
 from dwellcam.analysis.dvrk_stream import (
     MtmStatus,
@@ -57,6 +64,17 @@ class DvrkSocketMtmConfig(MtmStreamConfig):
     port."""
     poll_period: float = 0.001
     """s between socket polls."""
+    poll_offset: float = 0.0
+    """s: the polls happen at poll_offset + k poll_period. Events due at the same time all
+    see the state from before that time's updates, so a poll at a control tick reaches the
+    platform driver only at the next tick; polling just before the tick (the hardware
+    scenarios: 0.9 ms with 1 ms periods, i.e. 0.1 ms early) lets the tick use it at once."""
+    kernel_timestamps: bool = True
+    """Time each datagram by the kernel's arrival stamp (Linux SO_TIMESTAMPNS) instead of
+    the poll that reads it, so that a stall of this process (a busy CPU, a slow Meshcat
+    update) is not taken for silence of the dVRK by the watchdog, and the press debounce
+    measures the pedal, not the polls. Used only with the default clock (time.monotonic)
+    and where the kernel provides it; otherwise datagrams are timed at the poll."""
     max_datagrams_per_poll: int = 1000
     """Bounds the work of one poll under a flood; the rest waits for the next poll."""
     receive_buffer_bytes: int = 1 << 20
@@ -73,6 +91,13 @@ class DvrkSocketMtmConfig(MtmStreamConfig):
             raise ValueError(
                 f"{source}: field 'poll_period' must be in (0, 1] s, got {self.poll_period!r}"
             )
+        if not (
+            isinstance(self.poll_offset, (int, float)) and 0 <= self.poll_offset < self.poll_period
+        ):
+            raise ValueError(
+                f"{source}: field 'poll_offset' must be in [0, poll_period) s, "
+                f"got {self.poll_offset!r}"
+            )
         if not (isinstance(self.max_datagrams_per_poll, int) and self.max_datagrams_per_poll > 0):
             raise ValueError(
                 f"{source}: field 'max_datagrams_per_poll' must be an integer > 0, "
@@ -83,6 +108,14 @@ class DvrkSocketMtmConfig(MtmStreamConfig):
     def stream_config(self) -> MtmStreamConfig:
         names = {f.name for f in dataclasses.fields(MtmStreamConfig)}
         return MtmStreamConfig(**{n: getattr(self, n) for n in names})
+
+
+# Linux's SO_TIMESTAMPNS (= SCM_TIMESTAMPNS; the socket module does not name it): the
+# kernel stamps every datagram on arrival (CLOCK_REALTIME, a struct timespec).
+_SO_TIMESTAMPNS = getattr(
+    socket, "SO_TIMESTAMPNS", 35 if sys.platform.startswith("linux") else None
+)
+_ANCILLARY_BYTES = socket.CMSG_SPACE(16) if hasattr(socket, "CMSG_SPACE") else 0
 
 
 def _open_socket(address: str, buffer_bytes: int) -> socket.socket:
@@ -97,6 +130,26 @@ def _open_socket(address: str, buffer_bytes: int) -> socket.socket:
         sock.close()
         raise OSError(f"DvrkSocketMtm: cannot bind UDP {address!r}: {error}") from error
     return sock
+
+
+def _enable_kernel_timestamps(sock: socket.socket) -> bool:
+    """Asks the kernel to stamp each datagram's arrival; False where it cannot."""
+    if _SO_TIMESTAMPNS is None or not _ANCILLARY_BYTES:
+        return False
+    try:
+        sock.setsockopt(socket.SOL_SOCKET, _SO_TIMESTAMPNS, 1)
+    except OSError:
+        return False
+    return True
+
+
+def _kernel_arrival(ancillary) -> float | None:
+    """The arrival stamp (s, CLOCK_REALTIME) in a recvmsg's ancillary data, if any."""
+    for level, kind, payload in ancillary:
+        if level == socket.SOL_SOCKET and kind == _SO_TIMESTAMPNS and len(payload) >= 16:
+            seconds, nanoseconds = struct.unpack_from("qq", payload)
+            return seconds + nanoseconds * 1e-9
+    return None
 
 
 class DvrkSocketMtm(LeafSystem):
@@ -126,12 +179,19 @@ class DvrkSocketMtm(LeafSystem):
             self._sockets.append(("button", button))
         self._closed = False
         self._max_bytes = self._config.max_datagram_bytes
+        self._kernel_stamps = self._config.kernel_timestamps and clock is time.monotonic
+        self._stamped = {
+            name for name, sock in self._sockets
+            if self._kernel_stamps and _enable_kernel_timestamps(sock)
+        }  # fmt: skip
 
         self._filter_index = self.DeclareAbstractState(
             AbstractValue.Make(MtmStreamFilter(self._config.stream_config()))
         )
         self.DeclarePeriodicUnrestrictedUpdateEvent(
-            period_sec=self._config.poll_period, offset_sec=0.0, update=self._poll
+            period_sec=self._config.poll_period,
+            offset_sec=self._config.poll_offset,
+            update=self._poll,
         )
         state_ticket = {self.all_state_ticket()}
         self.DeclareAbstractOutputPort(
@@ -184,19 +244,25 @@ class DvrkSocketMtm(LeafSystem):
         self.close()
 
     # ---------------------------------------------------------------------- events
-    def _poll(self, context, state) -> None:
-        stream_filter: MtmStreamFilter = context.get_abstract_state(self._filter_index).get_value()
-        stream_filter = stream_filter.copy()
-        before = stream_filter.status
+    def _poll(self, context, state):
+        current: MtmStreamFilter = context.get_abstract_state(self._filter_index).get_value()
+        stream_filter = None  # copied on the first change: most polls find nothing
+        received: list[tuple[float | None, bytes]] = []  # (kernel arrival, datagram)
         budget = self._config.max_datagrams_per_poll
         for name, sock in self._sockets:
+            stamped = name in self._stamped
             while budget > 0:
                 try:
-                    data = sock.recv(self._max_bytes + 1)
+                    if stamped:
+                        data, ancillary, _, _ = sock.recvmsg(self._max_bytes + 1, _ANCILLARY_BYTES)
+                    else:
+                        data, ancillary = sock.recv(self._max_bytes + 1), ()
                 except (BlockingIOError, InterruptedError):
                     break
                 except OSError as error:
                     now = self._clock()
+                    if stream_filter is None:
+                        stream_filter = current.copy()
                     stream_filter.note_receive_error(now, f"{name} socket: {error}")
                     self._log.log(
                         f"socket-{name}",
@@ -205,10 +271,32 @@ class DvrkSocketMtm(LeafSystem):
                     )
                     break
                 budget -= 1
-                stream_filter.feed(self._clock(), data)
-        stream_filter.advance(self._clock())
-        self._report(before, stream_filter.status)
+                received.append((_kernel_arrival(ancillary) if stamped else None, data))
+        now = self._clock()
+        if received:
+            if stream_filter is None:
+                stream_filter = current.copy()
+            # Kernel stamps (CLOCK_REALTIME) onto the monotonic clock; never after this poll.
+            # Datagrams without a stamp count as arriving now; all go in arrival order.
+            offset = time.time() - now
+            timed = [
+                (now if stamp is None else min(stamp - offset, now), data)
+                for stamp, data in received
+            ]
+            if len(timed) > 1:
+                timed.sort(key=lambda item: item[0])
+            for arrival, data in timed:
+                stream_filter.feed(arrival, data)
+        elif stream_filter is None:
+            if not current.advance_would_change(now):
+                # Nothing arrived and nothing falls due: leave the state (and every cache
+                # computed from it downstream) untouched.
+                return EventStatus.DidNothing()
+            stream_filter = current.copy()
+        stream_filter.advance(now)
+        self._report(current.status, stream_filter.status)
         state.get_mutable_abstract_state(self._filter_index).set_value(stream_filter)
+        return EventStatus.Succeeded()
 
     def _report(self, before: MtmStatus, after: MtmStatus) -> None:
         if after.total_rejected > before.total_rejected:

@@ -16,7 +16,8 @@ Outputs: ``X_BP_measured`` (abstract RigidTransform, P in B, m), ``servo_angles_
 (BasicVector 6, rad), ``status`` (abstract `DynamixelStatus`: communication errors with the
 SDK's description, hardware error bits per servo with their names, torque state).
 
-Torque is enabled when the port opens (``torque_on_start``) and disabled in `close()`
+Torque is enabled when the port opens (``torque_on_start``); `close()` first sends the
+home pose and waits for it (``home_on_exit``), then disables torque
 (``torque_off_on_exit``). A failed or vanished port is closed and reopened with exponential
 back-off; meanwhile the last measurement is held and nothing raises into the Diagram. A
 non-finite command is refused and the servos keep their last goal. The port belongs to the
@@ -70,6 +71,13 @@ class DynamixelServosConfig:
     hardware_error_period: float = 0.1
     """s between reads of the Hardware Error Status registers."""
     torque_on_start: bool = True
+    home_on_exit: bool = True
+    """In `close()`, send the home pose's goals and wait (``home_timeout``) for the servos to
+    get there before torque goes off, so the plate does not drop from wherever it was."""
+    home_timeout: float = 1.0
+    """s to wait for home on exit (then torque goes off anyway, with a warning)."""
+    home_tolerance_deg: float = 2.0
+    """deg: every servo within this of its home goal counts as home."""
     torque_off_on_exit: bool = True
     reconnect_initial_delay: float = 0.1
     reconnect_max_delay: float = 5.0
@@ -96,10 +104,12 @@ class DynamixelServosConfig:
             or not all(isinstance(i, int) and 0 <= i <= 252 for i in ids)
         ):
             fail("ids", "6 distinct integer servo IDs in 0..252")
-        for field in ("period", "hardware_error_period", "log_period"):
+        for field in ("period", "hardware_error_period", "log_period", "home_tolerance_deg"):
             value = getattr(self, field)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 fail(field, "a finite number > 0 (s)")
+        if not (isinstance(self.home_timeout, (int, float)) and 0 <= self.home_timeout <= 10):
+            fail("home_timeout", "in [0, 10] s")
         if not 0 < self.reconnect_initial_delay <= self.reconnect_max_delay:
             fail("reconnect_initial_delay", "in (0, reconnect_max_delay] s")
         return self
@@ -206,14 +216,55 @@ class DynamixelServos(LeafSystem):
         return self._config
 
     def close(self) -> None:
-        """Disables torque (``torque_off_on_exit``) and closes the port; idempotent."""
-        if self._port is not None and self._config.torque_off_on_exit and not self._closed:
+        """Homes the servos (``home_on_exit``), disables torque (``torque_off_on_exit``) and
+        closes the port; idempotent. Call it when the Diagram no longer runs."""
+        if self._port is not None and not self._closed:
             try:
-                self._set_torque(False)
-            except PORT_ERRORS as error:
-                self._log.log("exit", logging.ERROR, f"DynamixelServos: torque off: {error}")
+                if self._config.home_on_exit:
+                    self._go_home()
+                if self._config.torque_off_on_exit:
+                    errors = self._set_torque(False)
+                    if errors:
+                        self._log.log(
+                            "exit", logging.ERROR, f"DynamixelServos: torque off: {errors[-1]}"
+                        )
+            except (*PORT_ERRORS, TypeError) as error:
+                self._log.log("exit", logging.ERROR, f"DynamixelServos: on exit: {error}")
         self._disconnect()
         self._closed = True
+
+    def _go_home(self) -> None:
+        """Sync-writes the home goals, then sync-reads until every servo is within
+        ``home_tolerance_deg`` of its goal or ``home_timeout`` passes."""
+        R, p = self._geometry.home_pose
+        angles = np.asarray(inverse_kinematics(self._geometry, R, p).angles)
+        goals = angles_to_ticks(self._servo, angles, self._geometry.mirrored)
+        n = self._servo.position_bytes
+        group = sdk.GroupSyncWrite(self._port, self._packet, self._servo.addr_goal_position, n)
+        for servo_id, tick in zip(self._ids, goals, strict=True):
+            group.addParam(servo_id, list(int(tick).to_bytes(n, "little")))
+        if group.txPacket() != sdk.COMM_SUCCESS:
+            self._log.log("exit", logging.ERROR, "DynamixelServos: home on exit: write failed")
+            return
+        tolerance = math.radians(self._config.home_tolerance_deg) * self._servo.ticks_per_rad
+        address = self._servo.addr_present_position
+        deadline = time.monotonic() + self._config.home_timeout
+        while True:
+            read = sdk.GroupSyncRead(self._port, self._packet, address, n)
+            for servo_id in self._ids:
+                read.addParam(servo_id)
+            if read.txRxPacket() == sdk.COMM_SUCCESS:
+                present = np.array([read.getData(i, address, n) for i in self._ids], dtype=float)
+                if np.all(np.abs(present - goals) <= tolerance):
+                    return
+            if time.monotonic() >= deadline:
+                self._log.log(
+                    "exit",
+                    logging.WARNING,
+                    f"DynamixelServos: not home after {self._config.home_timeout:g} s on exit",
+                )
+                return
+            time.sleep(0.01)
 
     def __enter__(self) -> "DynamixelServos":
         return self

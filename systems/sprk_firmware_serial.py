@@ -37,7 +37,7 @@ import numpy as np
 import serial
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform, RotationMatrix
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem
 
 from dwellcam.analysis.kinematics import StewartGeometry, inverse_kinematics
 from dwellcam.analysis.rate_limited_log import RateLimitedLog
@@ -257,10 +257,10 @@ class SprkFirmwareSerial(LeafSystem):
         return dataclasses.replace(status, connected=True, reconnects=reconnects)
 
     # ---------------------------------------------------------------------- events
-    def _update(self, context, state) -> None:
+    def _update(self, context, state):
         told: _Told = context.get_abstract_state(self._state_index).get_value()
         if self._closed:
-            return
+            return EventStatus.DidNothing()
         now = self._clock()
         status = told.status
         if self._serial is None and self._backoff.ready(now):
@@ -297,7 +297,12 @@ class SprkFirmwareSerial(LeafSystem):
             told = self._write(now, frame, kind, quantised, told, status)
         elif status is not told.status:
             told = dataclasses.replace(told, status=status)
+        else:
+            # Nothing written and nothing to report (most polls): leave the state untouched
+            # so that nothing computed from it has to be recomputed.
+            return EventStatus.DidNothing()
         state.get_mutable_abstract_state(self._state_index).set_value(told)
+        return EventStatus.Succeeded()
 
     def _write(self, now, frame, kind, quantised, told: _Told, status) -> "_Told":
         try:

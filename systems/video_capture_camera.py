@@ -1,9 +1,13 @@
 """VideoCaptureCamera: the endoscope's video through OpenCV's VideoCapture.
 
 ``source`` is a device index (a string of digits, e.g. "0"), a stream URL or a video file.
-A periodic unrestricted update at ``capture_rate_hz`` reads one frame (blocking for a live
-device, which paces it; a file is played at the capture rate). Outputs, like Drake's
-RgbdSensor:
+A periodic unrestricted update at ``capture_rate_hz`` delivers one frame. A live source
+(device or URL) is read by a background thread (``capture_thread``): its reads block until
+the device's next frame (up to a frame period) and opening a stream can block for seconds,
+which must not stall a real-time Diagram; the update takes the newest frame the thread has
+(converted to RGBA there too). A video file is read in the update itself, one frame per
+period, so it plays at the capture rate in simulated time (tests, replays). Outputs, like
+Drake's RgbdSensor:
 
 * ``color_image`` (abstract ImageRgba8U): the last good frame, RGBA; with
   ``stereo_split`` the left half of a side-by-side stereo frame;
@@ -12,24 +16,26 @@ RgbdSensor:
   stream was lost or the file ended); the last good frame is kept;
 * ``status`` (abstract `CameraStatus`).
 
-A lost stream (device or URL) is reopened with exponential back-off; a video file that
-ended stays stale with its last frame (``loop_file`` rewinds it instead). Before the first
-frame the image is black, ``width`` x ``height`` (from the source when it opens at
-construction). The capture belongs to the system: run one live
-Context at a time and `close()` it (or use the system as a context manager).
+A lost stream (device or URL) is reopened with exponential back-off (by the thread, when
+there is one); a video file that ended stays stale with its last frame (``loop_file``
+rewinds it instead). Before the first frame the image is black, ``width`` x ``height``
+(from the source when it is opened at construction, i.e. without a thread). The capture
+belongs to the system: run one live Context at a time and `close()` it (or use the system
+as a context manager).
 """
 
 import dataclasses
 import logging
 import math
 import os
+import threading
 import time
 from collections.abc import Callable
 
 import cv2
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem
 from pydrake.systems.sensors import ImageRgba8U
 
 from dwellcam.analysis.rate_limited_log import RateLimitedLog
@@ -47,6 +53,10 @@ class VideoCaptureCameraConfig:
     """Split a side-by-side stereo frame into left (color_image) and right halves."""
     loop_file: bool = False
     """Rewind a video file at its end instead of reporting a lost stream."""
+    capture_thread: str = "live"
+    """Who reads the source: "live" (a background thread for devices and URLs, the update
+    for files), "always" (a thread for files too, paced at capture_rate_hz of wall time)
+    or "never" (the update, blocking the Diagram while a live source waits for a frame)."""
     width: int = 640
     height: int = 480
     """Size of the black image before the first frame, when the source does not say."""
@@ -73,10 +83,26 @@ class VideoCaptureCameraConfig:
                 fail(field, "an integer >= 2 (pixels)")
         if not 0 < self.reopen_initial_delay <= self.reopen_max_delay:
             fail("reopen_initial_delay", "in (0, reopen_max_delay] s")
+        if self.capture_thread not in ("live", "always", "never"):
+            fail("capture_thread", "'live', 'always' or 'never'")
         return self
 
     def capture_argument(self) -> int | str:
         return int(self.source) if self.source.isdigit() else self.source
+
+    @property
+    def is_live(self) -> bool:
+        """A device (index, or a device node such as /dev/video0) or a stream URL, not a
+        video file (a path that does not exist yet counts as a file)."""
+        source = self.source
+        if source.isdigit() or "://" in source:
+            return True
+        return os.path.exists(source) and not os.path.isfile(source)
+
+    @property
+    def threaded(self) -> bool:
+        """Whether a background thread reads the source (see `capture_thread`)."""
+        return self.capture_thread == "always" or (self.capture_thread == "live" and self.is_live)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -117,6 +143,109 @@ def _frozen(array: np.ndarray) -> np.ndarray:
     return array
 
 
+def _read(capture) -> tuple[bool, np.ndarray | None]:
+    try:
+        ok, image = capture.read()
+    except cv2.error:
+        return False, None
+    if not ok or image is None or image.ndim != 3 or image.shape[2] != 3:
+        return False, None
+    return True, image
+
+
+class _Grabber:
+    """Reads a capture in a background thread: opens it (with back-off), reads and converts
+    every frame, and keeps the newest; `take` hands it (and what happened) to the update.
+    Only this thread touches the capture; OpenCV releases the GIL while it waits."""
+
+    def __init__(self, config: VideoCaptureCameraConfig):
+        self._config = config
+        self._log = RateLimitedLog(_logger, period=config.log_period, clock=time.monotonic)
+        self._lock = threading.Lock()
+        self._stop = threading.Event()
+        self._latest: np.ndarray | None = None
+        self._grabbed = 0
+        self._taken = 0
+        self._events: list[tuple[str, str]] = []
+        self._thread = threading.Thread(target=self._run, name="video-capture", daemon=True)
+        self._thread.start()
+
+    def take(self) -> tuple[np.ndarray | None, int, list[tuple[str, str]]]:
+        """(the newest RGBA frame if a new one came, frames grabbed since the last take,
+        events since then: ("opened" | "open_failed" | "lost" | "ended", message))."""
+        with self._lock:
+            new = self._grabbed - self._taken
+            self._taken = self._grabbed
+            events, self._events = self._events, []
+            return (self._latest if new else None), new, events
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(timeout=2.0)  # a read blocks for at most about a frame period
+
+    def _event(self, kind: str, message: str = "") -> None:
+        with self._lock:
+            self._events.append((kind, message))
+
+    def _run(self) -> None:
+        config = self._config
+        backoff = ExponentialBackoff(config.reopen_initial_delay, config.reopen_max_delay)
+        while not self._stop.is_set():
+            try:
+                capture = cv2.VideoCapture(config.capture_argument())
+                opened = capture.isOpened()
+            except cv2.error:
+                capture, opened = None, False
+            if not opened:
+                if capture is not None:
+                    capture.release()
+                wait = backoff.failed(time.monotonic())
+                message = f"cannot open {config.source!r}"
+                self._log.log(
+                    "open", logging.ERROR, f"VideoCaptureCamera: {message}; retry in {wait:.2g} s"
+                )
+                self._event("open_failed", message)
+                self._stop.wait(wait)
+                continue
+            backoff.succeeded()
+            self._event("opened")
+            ended = self._read_until_lost(capture)
+            capture.release()
+            if ended:
+                return  # a video file that ended is not reopened
+            self._stop.wait(backoff.failed(time.monotonic()))
+
+    def _read_until_lost(self, capture) -> bool:
+        """Reads until stopped (False) or the source fails (True when a file ended)."""
+        config = self._config
+        is_file = os.path.isfile(config.source)
+        period = 1.0 / config.capture_rate_hz
+        next_read = time.monotonic()
+        while not self._stop.is_set():
+            if is_file:  # a file has no frame rate of its own here: pace it
+                if self._stop.wait(max(0.0, next_read - time.monotonic())):
+                    return False
+                next_read += period
+            ok, image = _read(capture)
+            if not ok and is_file and config.loop_file:
+                capture.set(cv2.CAP_PROP_POS_FRAMES, 0)
+                ok, image = _read(capture)
+            if not ok:
+                message = (
+                    f"video file {config.source!r} ended"
+                    if is_file
+                    else f"stream {config.source!r} lost (no frame)"
+                )
+                self._log.log("read", logging.WARNING, f"VideoCaptureCamera: {message}")
+                self._event("ended" if is_file else "lost", message)
+                return is_file
+            rgba = _frozen(cv2.cvtColor(image, cv2.COLOR_BGR2RGBA))
+            with self._lock:
+                self._latest = rgba
+                self._grabbed += 1
+        return False
+
+
 class VideoCaptureCamera(LeafSystem):
     """Colour frames from an OpenCV VideoCapture (see module doc)."""
 
@@ -134,11 +263,16 @@ class VideoCaptureCamera(LeafSystem):
             self._config.reopen_initial_delay, self._config.reopen_max_delay
         )
         self._capture: cv2.VideoCapture | None = None
+        self._grabber: _Grabber | None = None
         self._ever_opened = False
         self._ended = False
         self._closed = False
-        status = self._open(clock(), CameraStatus(source=self._config.source))
+        status = CameraStatus(source=self._config.source)
         width, height = self._config.width, self._config.height
+        if self._config.threaded:
+            self._grabber = _Grabber(self._config)
+        else:
+            status = self._open(clock(), status)
         if self._capture is not None:
             width = int(self._capture.get(cv2.CAP_PROP_FRAME_WIDTH)) or width
             height = int(self._capture.get(cv2.CAP_PROP_FRAME_HEIGHT)) or height
@@ -147,7 +281,9 @@ class VideoCaptureCamera(LeafSystem):
             AbstractValue.Make(_Frame(left, right, status))
         )
         self.DeclarePeriodicUnrestrictedUpdateEvent(
-            period_sec=1.0 / self._config.capture_rate_hz, offset_sec=0.0, update=self._update
+            period_sec=1.0 / self._config.capture_rate_hz,
+            offset_sec=0.0,
+            update=self._take if self._grabber is not None else self._update,
         )
         ticket = {self.all_state_ticket()}
         self.DeclareAbstractOutputPort(
@@ -177,6 +313,9 @@ class VideoCaptureCamera(LeafSystem):
         return self._config
 
     def close(self) -> None:
+        """Stops the capture thread (if any) and releases the source; idempotent."""
+        if self._grabber is not None:
+            self._grabber.close()
         if self._capture is not None:
             self._capture.release()
         self._capture = None
@@ -274,13 +413,57 @@ class VideoCaptureCamera(LeafSystem):
         )
 
     def _read(self) -> tuple[bool, np.ndarray | None]:
-        try:
-            ok, image = self._capture.read()
-        except cv2.error:
-            return False, None
-        if not ok or image is None or image.ndim != 3 or image.shape[2] != 3:
-            return False, None
-        return True, image
+        return _read(self._capture)
+
+    def _take(self, context, state):
+        """The update with a capture thread: the newest frame, and what happened."""
+        if self._closed:
+            return EventStatus.DidNothing()
+        rgba, grabbed, events = self._grabber.take()
+        if rgba is None and not events:
+            return EventStatus.DidNothing()
+        frame: _Frame = context.get_abstract_state(self._state_index).get_value()
+        now = self._clock()
+        status = frame.status
+        for kind, message in events:
+            if kind == "opened":
+                status = dataclasses.replace(
+                    status, opened=True, reopens=status.reopens + (1 if self._ever_opened else 0)
+                )
+                self._ever_opened = True
+            elif kind == "open_failed":
+                status = dataclasses.replace(
+                    status,
+                    opened=False,
+                    open_failures=status.open_failures + 1,
+                    last_error=message,
+                    last_error_time=now,
+                )
+            else:  # lost, ended
+                status = dataclasses.replace(
+                    status,
+                    opened=False,
+                    stale=True,
+                    read_failures=status.read_failures + 1,
+                    last_error=message,
+                    last_error_time=now,
+                )
+        if rgba is not None:
+            left, right = self._split(rgba)
+            lost_since = bool(events) and events[-1][0] in ("lost", "ended")
+            status = dataclasses.replace(
+                status,
+                frames=status.frames + grabbed,
+                stale=lost_since,
+                last_frame_time=now,
+                width_px=rgba.shape[1],
+                height_px=rgba.shape[0],
+            )
+            frame = _Frame(left, right, status)
+        state.get_mutable_abstract_state(self._state_index).set_value(
+            dataclasses.replace(frame, status=status)
+        )
+        return EventStatus.Succeeded()
 
     # --------------------------------------------------------------------- outputs
     def _frame(self, context) -> "_Frame":

@@ -3,7 +3,7 @@
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform, RollPitchYaw
-from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
+from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem, ValueProducer
 
 from dwellcam.analysis.guard import GuardConfig, WorkspaceGuardLogic
 from dwellcam.analysis.kinematics import StewartGeometry, offsets_from_pose
@@ -23,7 +23,8 @@ class WorkspaceGuard(LeafSystem):
     UncertifiedWorkspaceError if it cannot. Like the CameraClutch, a discrete system whose
     outputs show the step from the stored safe offsets (state, home at start) toward the
     present request; the periodic update stores it every `period` s, so speeds are limited
-    per period.
+    per period. An update that would store the value already stored does nothing
+    (EventStatus.DidNothing), so a resting rig recomputes nothing.
     """
 
     def __init__(self, *, geometry: StewartGeometry, config: GuardConfig, period: float):
@@ -60,8 +61,12 @@ class WorkspaceGuard(LeafSystem):
         safe, limited = self._logic.step(request, previous, self._period)
         value.set_value(np.append(safe, float(limited)))
 
-    def _update(self, context, discrete_state) -> None:
-        discrete_state.get_mutable_vector(self._offsets).SetFromVector(self._next.Eval(context)[:6])
+    def _update(self, context, discrete_state):
+        new = self._next.Eval(context)[:6]
+        if np.array_equal(new, context.get_discrete_state(self._offsets).get_value()):
+            return EventStatus.DidNothing()  # steady: keep the caches computed from the state
+        discrete_state.get_mutable_vector(self._offsets).SetFromVector(new)
+        return EventStatus.Succeeded()
 
     def _calc_commanded(self, context, output) -> None:
         offsets = self._next.Eval(context)

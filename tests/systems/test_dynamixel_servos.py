@@ -91,8 +91,11 @@ def test_sync_write_goals_and_measured_pose_through_fk(
         driver.close()
         assert not any(s.torque_enabled for s in servo.values())  # torque off on exit
     goals = peer.peer.sync_write_goals
-    assert len(goals) >= 5 and status.sync_writes == len(goals)
-    assert list(goals[-1]) == expected_ticks(model, angles, center, ticks_per_degree)
+    # The run's goals, then (on exit) the home pose's, before torque went off.
+    assert len(goals) >= 6 and status.sync_writes == len(goals) - 1
+    assert list(goals[-2]) == expected_ticks(model, angles, center, ticks_per_degree)
+    home = inverse_kinematics(GEOMETRY, *GEOMETRY.home_pose).angles
+    assert list(goals[-1]) == expected_ticks(model, home, center, ticks_per_degree)
     assert status.connected and status.comm_errors == 0 and status.sync_reads_ok >= 5
     np.testing.assert_allclose(measured, angles, atol=0.5 / ticks_per_degree * math.pi / 180)
     assert np.linalg.norm(X.translation() - p) < position_tol
@@ -175,7 +178,11 @@ def test_non_finite_command_refused():
         simulator.AdvanceTo(0.05)
         _, _, status = outputs(driver, simulator)
         driver.close()
-    assert peer.peer.sync_write_goals == [] and status.rejected_commands >= 5
+    home = inverse_kinematics(GEOMETRY, *GEOMETRY.home_pose).angles
+    home_ticks = expected_ticks(XL320, home, 512, 1023 / 300)
+    # Nothing sent while running; only the home pose on exit.
+    assert [list(g) for g in peer.peer.sync_write_goals] == [home_ticks]
+    assert status.rejected_commands >= 5
     assert "finite" in status.last_error
 
 

@@ -1,4 +1,12 @@
-"""VideoCaptureCamera on small video files written here with cv2.VideoWriter."""
+"""VideoCaptureCamera on small video files written here with cv2.VideoWriter, and on a live
+MJPEG stream served over HTTP on 127.0.0.1 (a stand-in for a frame grabber: its reads block
+until the next frame)."""
+
+import contextlib
+import http.server
+import socketserver
+import threading
+import time
 
 import cv2
 import numpy as np
@@ -132,3 +140,93 @@ def test_config_yaml_and_validation():
     assert VideoCaptureCameraConfig(source="rtsp://x/y").capture_argument() == "rtsp://x/y"
     with pytest.raises(ValueError, match="capture_rate_hz"):
         VideoCaptureCameraConfig(capture_rate_hz=0).validate()
+
+
+@contextlib.contextmanager
+def mjpeg_stream(frame_period=0.05, frames=None):
+    """An MJPEG (multipart/x-mixed-replace) HTTP stream on 127.0.0.1 sending a frame every
+    frame_period s (up to `frames` of them); yields its URL."""
+
+    class Handler(http.server.BaseHTTPRequestHandler):
+        def do_GET(self):
+            self.send_response(200)
+            self.send_header("Content-Type", "multipart/x-mixed-replace; boundary=frame")
+            self.end_headers()
+            k = 0
+            with contextlib.suppress(BrokenPipeError, ConnectionResetError):
+                while frames is None or k < frames:
+                    image = np.full((HEIGHT, WIDTH, 3), (30 * k) % 250, np.uint8)
+                    jpeg = cv2.imencode(".jpg", image)[1].tobytes()
+                    self.wfile.write(
+                        b"--frame\r\nContent-Type: image/jpeg\r\nContent-Length: %d\r\n\r\n"
+                        % len(jpeg)
+                        + jpeg
+                        + b"\r\n"
+                    )
+                    k += 1
+                    time.sleep(frame_period)
+
+        def log_message(self, *args):
+            pass
+
+    server = socketserver.ThreadingTCPServer(("127.0.0.1", 0), Handler)
+    server.daemon_threads = True
+    thread = threading.Thread(target=server.serve_forever, args=(0.02,), daemon=True)
+    thread.start()
+    try:
+        yield f"http://127.0.0.1:{server.server_address[1]}/stream.mjpg"
+    finally:
+        server.shutdown()
+        server.server_close()
+
+
+@pytest.mark.parametrize("capture_thread", ["live", "never"])
+def test_a_live_source_never_stalls_the_diagram(capture_thread):
+    """A live source's read waits for its next frame (here up to 50 ms): read in the update
+    ("never") it stalls the Diagram; read by the capture thread (the default for live
+    sources) the Diagram keeps real time and still gets the frames."""
+    with mjpeg_stream(frame_period=0.05) as url:
+        config = VideoCaptureCameraConfig(
+            source=url, capture_rate_hz=30, capture_thread=capture_thread
+        )
+        assert config.is_live and config.threaded == (capture_thread == "live")
+        camera = VideoCaptureCamera(config=config)
+        simulator = Simulator(camera)
+        simulator.set_target_realtime_rate(1.0)
+        simulator.Initialize()
+        longest = 0.0
+        start = time.monotonic()
+        for k in range(1, 61):  # 0.6 s of 10 ms steps
+            before = time.monotonic()
+            simulator.AdvanceTo(0.01 * k)
+            longest = max(longest, time.monotonic() - before)
+        wall = time.monotonic() - start
+        image, stale, status = read(camera, simulator)
+        closing = time.monotonic()
+        camera.close()
+        closing = time.monotonic() - closing
+    if capture_thread == "live":
+        assert longest < 0.02 and wall < 0.7  # real time kept
+        assert status.opened and status.frames >= 6 and stale == 0.0
+        assert image.shape == (HEIGHT, WIDTH, 4)
+        assert closing < 0.5
+    else:
+        assert longest > 0.03 and wall > 0.75  # the blocking reads stalled the steps
+
+
+def test_capture_thread_reports_a_lost_stream_and_reopens():
+    with mjpeg_stream(frame_period=0.02, frames=5) as url:  # the stream stops after 5
+        config = VideoCaptureCameraConfig(source=url, capture_rate_hz=50, reopen_initial_delay=0.05)
+        camera = VideoCaptureCamera(config=config)
+        simulator = Simulator(camera)
+        simulator.set_target_realtime_rate(1.0)
+        seen_stale = False
+        for k in range(1, 121):
+            simulator.AdvanceTo(0.01 * k)
+            _, stale, status = read(camera, simulator)
+            seen_stale = seen_stale or (stale == 1.0 and status.frames > 0)
+            if status.reopens >= 1 and status.frames >= 7:
+                break
+        camera.close()
+    assert seen_stale and status.read_failures >= 1 and "lost" in status.last_error
+    assert status.reopens >= 1 and status.frames >= 7  # reopened: the stream starts again

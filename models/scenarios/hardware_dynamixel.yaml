@@ -1,0 +1,78 @@
+# The real rig driving the SPRK's servos directly: the dVRK's right master (MTMR) and camera
+# pedal over UDP (sawSocketStreamer JSON, no ROS), our own IK sending goal positions to the
+# six Dynamixel servos (Protocol 2.0, dynamixel-sdk) and reading their positions back, the
+# endoscope's video through OpenCV.
+#
+#   dwellcam teleop --scenario models/scenarios/hardware_dynamixel.yaml
+#
+# Open the printed Meshcat URL: it draws the platform as measured (forward kinematics of the
+# servos' present positions). Hold the camera pedal and move the master to pan. Ctrl-C or
+# Meshcat's "Stop" button ends the run: the platform holds, homes, and the servos' torque
+# is switched off as the port closes. Edit the addresses and devices below for your setup.
+
+mtm: !DvrkSocketMtm
+  # UDP host:port this PC listens on for the MTMR's measured_cp; the dVRK's streamer
+  # configuration ("ip", "port") must name this PC and port. 0.0.0.0 listens on every
+  # interface: put the address of the direct cable to the dVRK PC to ignore other hosts.
+  pose_address: 0.0.0.0:48055
+  # host:port for the camera-pedal "Button" events (null: they come on the pose port).
+  button_address: 0.0.0.0:48056
+  pose_command: measured_cp      # JSON key of the pose in the datagrams
+  button_event: Button           # JSON key of the pedal events
+  poll_period: 0.001             # s between socket polls (1 kHz)
+  poll_offset: 0.0009            # s: poll 0.1 ms before each control tick, so the tick (clutch,
+                                 # guard, driver) uses what just arrived, not a 1 ms old poll
+  watchdog_timeout: 0.03         # s without a fresh pose -> invalid, pedal released
+  press_debounce: 0.005          # s a press must last before it counts
+  max_timestamp_age: 0.1         # s: older poses are STALE
+
+clutch:
+  scale: 0.2                     # platform translation per master translation
+  R_SwMw_rpy_deg: [0.0, 0.0, 180.0]  # the paper's 180 deg turn between master and platform
+  enabled: [x, y]                # 2D pans
+
+guard:
+  # Half-ranges about home [x, y, z m; roll, pitch, yaw rad]: the certified +-12 mm square.
+  half_range: [0.012, 0.012, 0.0, 0.0, 0.0, 0.0]
+  max_speed: 0.05                # m/s of the commanded top plate
+  max_angular_speed: 1.0         # rad/s
+  firmware_box: true             # also inside the stock firmware's box (same rig either way)
+
+platform: !DynamixelServos
+  # The servos' USB interface (U2D2 / OpenCM): a device path, not a URL.
+  port: /dev/ttyUSB0
+  baudrate: 1000000              # the servos' configured bus rate
+  model: XL320                   # XL320 (the SPRK's) or XM430
+  ids: [1, 2, 3, 4, 5, 6]        # servo ID of leg 0..5 (DESIGN.md's leg order)
+  period: 0.01                   # s per sync-write of goals + sync-read of positions (100 Hz)
+  hardware_error_period: 0.1     # s between reads of the Hardware Error Status registers
+  torque_on_start: true          # enable torque when the port opens
+  home_on_exit: true             # send the home pose and wait for it before torque off
+  home_timeout: 1.0              # s to wait for home on exit
+  torque_off_on_exit: true       # disable torque as the port closes
+  reconnect_initial_delay: 0.1   # s before the first reopen after a failure ...
+  reconnect_max_delay: 5.0       # ... doubling up to this
+
+camera: !VideoCaptureCamera
+  source: "0"                    # the frame grabber: device index (quoted), stream URL or file
+  capture_rate_hz: 30.0          # frames per second read
+  stereo_split: false            # true for a side-by-side stereo frame
+  camera:                        # the endoscope's intrinsics (frustum in Meshcat, learning code)
+    width_px: 1920
+    height_px: 1080
+    fov_width: 0.025
+    fov_height: 0.016
+    working_distance: 0.05
+
+# The phantom the digital twin draws on the platform in Meshcat.
+scene_file: package://dwellcam/scenes/experiment1_example.yaml
+
+visualization:
+  meshcat: true
+  publish_period: 0.0333         # s between Meshcat updates (30 Hz)
+
+# s: clutch, guard and IK update period (1 kHz; the servo bus itself runs at 100 Hz above).
+# The IK's output is its state, so the goals sent are at most one tick older than the guard.
+control_period: 0.001
+duration: .inf                   # run until Ctrl-C or Meshcat's Stop button
+realtime_rate: 1.0               # hardware runs in real time

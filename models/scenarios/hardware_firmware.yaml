@@ -1,0 +1,80 @@
+# The real rig with the SPRK's stock firmware: the dVRK's right master (MTMR) and camera
+# pedal over UDP (sawSocketStreamer JSON, no ROS), the SPRK over its serial port (the
+# firmware does its own IK), the endoscope's video through OpenCV.
+#
+#   dwellcam teleop --scenario models/scenarios/hardware_firmware.yaml
+#
+# Open the printed Meshcat URL: it draws the platform as the driver last told it (the
+# firmware gives no feedback). Hold the camera pedal and move the master to pan. Ctrl-C or
+# Meshcat's "Stop" button ends the run: the platform holds, then homes ("h") as the port
+# closes. Edit the addresses and devices below for your setup; everything else is safe as is.
+
+mtm: !DvrkSocketMtm
+  # UDP host:port this PC listens on for the MTMR's measured_cp; the dVRK's streamer
+  # configuration ("ip", "port", e.g. share/socket-streamer/streamerMTMR.json) must name
+  # this PC and port. 0.0.0.0 listens on every interface: put the address of the direct
+  # cable to the dVRK PC instead to ignore other hosts.
+  pose_address: 0.0.0.0:48055
+  # host:port of a second streamer carrying the console's camera-pedal write events
+  # ("Button"); null when they come in the pose datagrams' port.
+  button_address: 0.0.0.0:48056
+  pose_command: measured_cp      # JSON key of the pose in the datagrams
+  button_event: Button           # JSON key of the pedal events (PRESSED / RELEASED / ...)
+  poll_period: 0.001             # s between socket polls: 1 kHz, as fast as the dVRK streams
+  poll_offset: 0.0009            # s: poll 0.1 ms before each control tick, so the tick (clutch,
+                                 # guard, driver) uses what just arrived, not a 1 ms old poll
+  watchdog_timeout: 0.03         # s without a fresh pose -> invalid, pedal released (dVRK's 30 ms)
+  press_debounce: 0.005          # s a press must last before it counts (releases act at once)
+  max_timestamp_age: 0.1         # s: older poses are STALE (a dVRK restart is detected)
+
+clutch:
+  scale: 0.2                     # platform translation per master translation
+  R_SwMw_rpy_deg: [0.0, 0.0, 180.0]  # the paper's 180 deg turn between master and platform
+  enabled: [x, y]                # 2D pans, as in the paper
+
+guard:
+  # Half-ranges about home [x, y, z m; roll, pitch, yaw rad]: the certified 2D-pan square,
+  # +-12 mm, inside the firmware's +-0.5 in box with the teleoperation margins.
+  half_range: [0.012, 0.012, 0.0, 0.0, 0.0, 0.0]
+  max_speed: 0.05                # m/s of the commanded top plate
+  max_angular_speed: 1.0         # rad/s (unused while rotations are locked)
+
+platform: !SprkFirmwareSerial
+  # The SPRK controller's serial device (a stable name: ls /dev/serial/by-id/).
+  port: /dev/ttyACM0
+  baudrate: 57600                # the stock firmware's 8N1 rate
+  poll_period: 0.001             # s between looks at the guarded command (1 kHz)
+
+  max_rate_hz: 100.0             # frames per second at most (the firmware's IK runs ~166 Hz)
+  keepalive_period: 1.0          # s between resends of an unchanged frame
+  home_on_start: true            # "h" when the port first opens
+  home_on_exit: true             # "h" when the run ends (Ctrl-C, Stop, end of duration)
+  write_timeout: 0.05            # s a write may block before the port counts as failed
+  reconnect_initial_delay: 0.1   # s before the first reopen after a failure ...
+  reconnect_max_delay: 5.0       # ... doubling up to this
+
+camera: !VideoCaptureCamera
+  source: "0"                    # the frame grabber: device index (quoted), stream URL or file
+  capture_rate_hz: 30.0          # frames per second read
+  stereo_split: false            # true for a side-by-side stereo frame (left, right halves)
+  camera:                        # the endoscope's intrinsics (frustum in Meshcat, learning code)
+    width_px: 1920
+    height_px: 1080
+    fov_width: 0.025             # m across the image on the phantom (the paper: 25 mm)
+    fov_height: 0.016            # m down the image (16 mm)
+    working_distance: 0.05       # m lens to phantom plane
+
+# The phantom the digital twin draws on the platform in Meshcat (not the real one's layout).
+scene_file: package://dwellcam/scenes/experiment1_example.yaml
+
+visualization:
+  meshcat: true
+  publish_period: 0.0333         # s between Meshcat updates (30 Hz)
+
+# s: clutch and guard update period. 1 kHz like dVRK teleoperation: the guard's speed limit
+# acts per millisecond and the command is never older than one tick. (The clutch and guard
+# pass a fresh input through without a period of delay, so this sets their granularity,
+# not the latency.)
+control_period: 0.001
+duration: .inf                   # run until Ctrl-C or Meshcat's Stop button
+realtime_rate: 1.0               # hardware runs in real time
