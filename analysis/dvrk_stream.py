@@ -254,15 +254,17 @@ def _vector(value, length: int, what: str) -> list[float]:
     return [_number(v, f"{what}[{i}]") for i, v in enumerate(value)]
 
 
-def _rotation(value) -> np.ndarray:
+def _rotation(value) -> list[list[float]]:
+    """The three rows of Position.Rotation (validated numbers)."""
     what = "Position.Rotation"
     if not isinstance(value, list):
         raise _RejectError(Reason.WRONG_TYPE, f"{what} must be a list, got {_short(value)}")
     if len(value) == 9 and not any(isinstance(v, list) for v in value):
-        return np.array(_vector(value, 9, what)).reshape(3, 3)
+        flat = _vector(value, 9, what)
+        return [flat[0:3], flat[3:6], flat[6:9]]
     if len(value) != 3:
         raise _RejectError(Reason.WRONG_SHAPE, f"{what} must be 3 rows of 3 (or 9 numbers)")
-    return np.array([_vector(row, 3, f"{what}[{i}]") for i, row in enumerate(value)])
+    return [_vector(row, 3, f"{what}[{i}]") for i, row in enumerate(value)]
 
 
 def project_to_rotation(R: np.ndarray) -> np.ndarray:
@@ -283,25 +285,30 @@ def _parse_pose(payload, config: MtmStreamConfig) -> "PoseMessage":
     position = _field(payload, "Position", "payload")
     if not isinstance(position, dict):
         raise _RejectError(Reason.WRONG_TYPE, f"Position must be an object, got {_short(position)}")
-    R = _rotation(_field(position, "Rotation", "Position"))
-    p = np.array(_vector(_field(position, "Translation", "Position"), 3, "Translation"))
-    with np.errstate(over="ignore", invalid="ignore"):
-        gram = R @ R.T
-    if not np.all(np.isfinite(gram)):  # entries near 1e308 overflow here
+    rows = _rotation(_field(position, "Rotation", "Position"))
+    p_list = _vector(_field(position, "Translation", "Position"), 3, "Translation")
+    # Plain floats for the checks (a handful of numbers: numpy's call overhead dominates).
+    # R R^T is symmetric: its six distinct entries. Huge entries overflow to inf, as in numpy.
+    (a, b, c), (d, e, f), (g, h, i) = rows
+    diagonal = (a * a + b * b + c * c, d * d + e * e + f * f, g * g + h * h + i * i)
+    off_diagonal = (a * d + b * e + c * f, a * g + b * h + c * i, d * g + e * h + f * i)
+    if not all(math.isfinite(x) for x in diagonal + off_diagonal):  # entries near 1e308
         raise _RejectError(Reason.NON_FINITE, "Rotation entries overflow")
-    error = float(np.abs(gram - np.eye(3)).max())
+    error = max(*(abs(x - 1.0) for x in diagonal), *(abs(x) for x in off_diagonal))
     if not error <= config.orthonormal_tolerance:
         raise _RejectError(
             Reason.NOT_ORTHONORMAL,
             f"max |R R^T - I| = {error:.3g} > {config.orthonormal_tolerance:g}",
         )
-    if not np.linalg.det(R) > 0:
+    if not a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g) > 0:
         raise _RejectError(Reason.NOT_ORTHONORMAL, "det(Rotation) <= 0 (a reflection)")
-    length = float(np.linalg.norm(p))
+    length = math.sqrt(sum(x * x for x in p_list))
     if not length <= config.max_translation:
         raise _RejectError(
             Reason.OUT_OF_RANGE, f"|Translation| = {length:.3g} m > {config.max_translation:g} m"
         )
+    R = np.array(rows)
+    p = np.array(p_list)
     R = project_to_rotation(R)
     R.flags.writeable = False
     p.flags.writeable = False
@@ -570,12 +577,21 @@ class MtmStreamFilter:
             trips += 1
             self._tripped = True
         self._valid = valid
+        rejected, pedal = tuple(self._counts), self._pedal_output()
+        if (rejected, trips, valid, pedal, self._tripped) == (
+            status.rejected,
+            status.watchdog_trips,
+            status.valid,
+            status.pedal_pressed,
+            status.tripped,
+        ):
+            return  # unchanged (most calls): skip building a new status
         self._status = dataclasses.replace(
             status,
-            rejected=tuple(self._counts),
+            rejected=rejected,
             watchdog_trips=trips,
             valid=valid,
-            pedal_pressed=self._pedal_output(),
+            pedal_pressed=pedal,
             tripped=self._tripped,
         )
 

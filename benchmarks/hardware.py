@@ -19,20 +19,28 @@ frame: the frame can reflect the step as soon as the datagram is polled. Between
 platform comes to rest, so the 100 Hz rate limiter is idle when a step comes. The latency of
 a step is
 
-    (time the peer reads the first frame that differs from the frame before it)
+    (time the driver's write() of the first frame that differs from the frame before it
+     returned, in the Diagram's process)
   - (time the sender called sendto for the step's first datagram),
 
-i.e. arrival of the newest datagram the frame reflects (loopback delivers within tens of
-microseconds) to the frame on the wire; it includes waiting for the next socket poll,
-Drake's Simulator and real-time pacing, the clutch, guard and driver, the write and the pty.
-A step whose change does not reach the wire before the next step is counted in
+i.e. from the arrival of the newest datagram the frame reflects (loopback delivers within
+tens of microseconds) to the frame handed to the serial port; it includes waiting for the
+next socket poll, Drake's Simulator and real-time pacing, the clutch, guard and driver and
+the write. ``wire_latency_*`` measures to when the peer process read the frame from the pty
+instead (adds the pty and the peer's own wake-up). On the real link the 13 bytes then take
+13 x 10 bits / 57600 baud = 2.26 ms to cross the wire, which no software figure includes.
+A step whose change is not written before the next step is counted in
 ``latency_missed_steps``.
 
 Missed frames (goal 0). For ``sustained_duration`` (60 s by default) at 1 kHz input the
 platform target runs round a circle about home (radius 8 mm, 0.045 m/s: below the guard's
 speed limit, and more than one 0.01 in code per 10 ms on some axis), so a changed frame is
 due in every 10 ms slot of the driver's 100 Hz rate limit. A missed frame is a slot without
-one: every gap between consecutive frames on the wire counts round(gap / 10 ms) - 1.
+one: every gap between consecutive frames written counts round(gap / 10 ms) - 1.
+
+The machine's own scheduling noise is measured in the same run
+(``machine_sleep_1ms_overshoot_p99_ms``: how late a 1 ms sleep wakes, p99) with the load
+average: on shared cores the tails of every figure are the machine's.
 
 Baseline in the same run: the same processes with a plain Python loop instead of the
 Diagram (poll the socket every 1 ms, the same stream filter, packed clutch, guard logic,
@@ -42,6 +50,7 @@ what Drake's Simulator, the systems and the real-time pacing cost.
 
 import math
 import multiprocessing
+import os
 import socket
 import time
 from pathlib import Path
@@ -156,6 +165,37 @@ def _frames(chunks) -> list[tuple[float, bytes]]:
     return frames
 
 
+class _WriteRecorder:
+    """Records every serial write of this process: (time.monotonic() when write() returned,
+    bytes), by wrapping pyserial's serial_for_url for the duration of a run."""
+
+    def __init__(self):
+        self.writes: list[tuple[float, bytes]] = []
+        self._original = None
+
+    def __enter__(self) -> "_WriteRecorder":
+        self._original = serial.serial_for_url
+        original, writes = self._original, self.writes
+
+        def recording(*args, **kwargs):
+            port = original(*args, **kwargs)
+            write = port.write
+
+            def timed_write(data):
+                written = write(data)
+                writes.append((time.monotonic(), bytes(data)))
+                return written
+
+            port.write = timed_write
+            return port
+
+        serial.serial_for_url = recording
+        return self
+
+    def __exit__(self, *exc) -> None:
+        serial.serial_for_url = self._original
+
+
 def _stream_time(rate_hz: float, duration: float) -> float:
     """s the sender streams: 20 poses at rest, a press, 50 ms of rest, the stimulus."""
     return 20.0 / rate_hz + 0.05 + duration
@@ -178,19 +218,24 @@ def _diagram_run(rate_hz, kind, duration, *, step_period=0.06) -> dict:
         address_queue.put((mtm.pose_address, mtm.button_address))
 
     cpu = time.process_time()
-    result = run_teleop(
-        scenario,
-        meshcat=None,
-        duration=_stream_time(rate_hz, duration) + 2.0,  # the sender's start-up, and slack
-        on_station=go,
-    )
+    with _WriteRecorder() as recorder:
+        result = run_teleop(
+            scenario,
+            meshcat=None,
+            duration=_stream_time(rate_hz, duration) + 2.0,  # the sender's start-up, slack
+            on_station=go,
+        )
     cpu = time.process_time() - cpu
     sent = sent_queue.get(timeout=30)
     sender.join(timeout=10)
     chunks = _stop_peer(peer, chunk_queue, stop)
+    wire = _frames(chunks)
+    if [f for _, f in wire] != [f for _, f in recorder.writes]:
+        raise RuntimeError("hardware bench: the pty peer did not read exactly the writes")
     return {
         "sent": sent,
-        "frames": _frames(chunks),
+        "frames": recorder.writes,
+        "wire": wire,
         "realtime_rate": result.simulated_time / result.wall_time,
         "cpu_fraction": cpu / result.wall_time,
         "scenario": scenario,
@@ -222,6 +267,7 @@ def _direct_run(rate_hz, kind, duration, *, step_period=0.06) -> dict:
     address_queue.put(tuple(s.getsockname()[:2] for s in sockets))
     end = time.monotonic() + _stream_time(rate_hz, duration) + 2.0
     dt = scenario.control_period
+    writes: list[tuple[float, bytes]] = []
     tick = time.monotonic()
     while time.monotonic() < end:
         for sock in sockets:
@@ -243,6 +289,7 @@ def _direct_run(rate_hz, kind, duration, *, step_period=0.06) -> dict:
         frame = quantise_offsets(guard_state).command.frame()
         if scheduler.decide(now, frame):
             port.write(frame)
+            writes.append((time.monotonic(), frame))
             scheduler.sent(now, frame)
         tick += dt
         pause = tick - time.monotonic()
@@ -255,7 +302,7 @@ def _direct_run(rate_hz, kind, duration, *, step_period=0.06) -> dict:
     sent = sent_queue.get(timeout=30)
     sender.join(timeout=10)
     chunks = _stop_peer(peer, chunk_queue, stop)
-    return {"sent": sent, "frames": _frames(chunks), "scenario": scenario}
+    return {"sent": sent, "frames": writes, "wire": _frames(chunks), "scenario": scenario}
 
 
 # ---------------------------------------------------------------------- the figures
@@ -298,6 +345,18 @@ def outside_box(frames, half_range) -> int:
     return bad
 
 
+def sleep_overshoot_p99_ms(duration: float = 2.0) -> float:
+    """How late this machine wakes a thread from a 1 ms sleep (p99, ms): the scheduling
+    noise every figure above includes (shared cores, other load)."""
+    late = []
+    end = time.monotonic() + duration
+    while time.monotonic() < end:
+        before = time.monotonic()
+        time.sleep(0.001)
+        late.append(time.monotonic() - before - 0.001)
+    return float(np.percentile(late, 99) * 1e3)
+
+
 def _percentiles(latencies: np.ndarray, prefix: str, suffix: str) -> dict:
     if latencies.size == 0:
         values = (math.nan, math.nan, math.nan)
@@ -323,7 +382,8 @@ def run(
     (for a smoke test; the sustained figure is then not over 60 s)."""
     if quick:
         latency_duration, sustained_duration = min(latency_duration, 3.0), 5.0
-    figures: dict = {}
+    figures: dict = {"load_average_1min_start": os.getloadavg()[0]}
+    figures["machine_sleep_1ms_overshoot_p99_ms"] = sleep_overshoot_p99_ms()
     for rate in rates_hz:
         suffix = "1khz" if rate == 1000 else f"{int(rate)}hz"
         run_ = _diagram_run(rate, "steps", latency_duration, step_period=step_period)
@@ -331,6 +391,8 @@ def run(
         figures[f"latency_steps_{suffix}"] = len(run_["sent"]["steps"]) - 1
         figures.update(_percentiles(latencies, "latency_", suffix))
         figures[f"latency_missed_steps_{suffix}"] = missed
+        wire, _ = step_latencies(run_["sent"]["steps"], run_["wire"], step_period)
+        figures.update(_percentiles(wire, "wire_latency_", suffix))
         figures[f"realtime_rate_{suffix}"] = run_["realtime_rate"]
         figures[f"cpu_fraction_{suffix}"] = run_["cpu_fraction"]
         if baseline:
@@ -367,6 +429,7 @@ def run(
     figures["sustained_frames_outside_box"] = outside_box(run_["frames"], scenario.guard.half_range)
     figures["sustained_realtime_rate"] = run_["realtime_rate"]
     figures["sustained_cpu_fraction"] = run_["cpu_fraction"]
+    figures["load_average_1min_end"] = os.getloadavg()[0]
     return figures
 
 
