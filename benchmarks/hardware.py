@@ -3,7 +3,8 @@ teleoperation Diagram, on this machine (loopback UDP and a pseudo-terminal).
 
 The Diagram is exactly what `dwellcam teleop --scenario models/scenarios/hardware_firmware.yaml`
 runs (`run_teleop`, real-time rate 1.0, no Meshcat), with the scenario's UDP addresses moved
-to 127.0.0.1 and its serial port to a pty, and without the camera (not on this path):
+to 127.0.0.1 and its serial port to a pty, without the camera (not on this path) and with a
+longer watchdog (`WATCHDOG`, off the measured path):
 
     DvrkSocketMtm -> CameraClutch -> WorkspaceGuard -> SprkFirmwareSerial -> pty
 
@@ -16,7 +17,9 @@ Latency (the figure with the < 2 ms goal). The master rests, then steps, every
 quantisation boundary on either side (0.02 mm beyond it, with the clutch's scale and
 180 deg turn applied), so the WorkspaceGuard's first speed-limited step already changes the
 frame: the frame can reflect the step as soon as the datagram is polled. Between steps the
-platform comes to rest, so the 100 Hz rate limiter is idle when a step comes. The latency of
+platform comes to rest, so the 100 Hz rate limiter is idle when a step comes. Each step's
+datagram leaves at a random phase (uniform over 1 ms) of the Diagram's 1 ms poll grid, as
+streams of different sessions would. The latency of
 a step is
 
     (time the driver's write() of the first frame that differs from the frame before it
@@ -84,13 +87,20 @@ _CODE_M = TRANSLATION_STEP_IN * INCH
 """m per translation code (0.01 in)."""
 
 
+WATCHDOG = 0.25
+"""s: the bench's dVRK watchdog (the scenario ships 30 ms). The sender is a Python process
+on a shared machine: a stall of it longer than 30 ms would trip the watchdog and end the
+run's motion (no operator re-presses the pedal). The watchdog is not on the measured path."""
+
+
 def loopback_scenario(pty_path: str, scenario_file: Path | None = None):
     """The shipped hardware scenario with its ports on 127.0.0.1 (ephemeral) and the pty,
-    no camera and no Meshcat."""
+    no camera and no Meshcat, and a longer watchdog (`WATCHDOG`)."""
     from dwellcam.diagrams.teleop import load_scenario
     from dwellcam.models import model_path
 
     scenario = load_scenario(scenario_file or model_path(SCENARIO))
+    scenario.mtm.watchdog_timeout = WATCHDOG
     scenario.mtm.pose_address = "127.0.0.1:0"
     scenario.mtm.button_address = "127.0.0.1:0"
     scenario.platform.port = pty_path

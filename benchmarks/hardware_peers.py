@@ -63,6 +63,7 @@ def sender_main(pose_address, button_address, rate_hz, kind, params, duration, o
     steps: list[float] = []
     last_level = None
     k = 0
+    rng = np.random.default_rng(params.get("seed", 0))
     while True:
         target = start + k * period
         now = time.monotonic()
@@ -72,6 +73,10 @@ def sender_main(pose_address, button_address, rate_hz, kind, params, duration, o
         if now - start >= duration:
             break
         p, level = master_path(kind, params, now - start)
+        if level != last_level and last_level is not None:
+            # A step goes out at a random phase of the receiver's 1 ms poll grid (a stream
+            # of fixed phase would give every step the same wait for the next poll).
+            time.sleep(rng.uniform(0.0, 0.001))
         stamp += period
         data = make_pose_datagram(R, p, stamp)
         sent = time.monotonic()

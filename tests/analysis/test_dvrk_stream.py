@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import json
 import math
 from pathlib import Path
@@ -291,6 +292,46 @@ def test_fuzz_filter_never_raises(events):
 
 
 # --------------------------------------------------------------------------- filter
+
+
+def _observable(stream_filter: MtmStreamFilter):
+    out, status = stream_filter.output, stream_filter.status
+    return (out.pedal_pressed, out.valid, dataclasses.astuple(status))
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    st.lists(
+        st.tuples(
+            st.floats(0.0, 0.05),  # s from the previous event
+            st.sampled_from(["pose", "press", "release", "nothing"]),
+        ),
+        max_size=30,
+    ),
+    st.floats(0.0, 0.1),
+)
+def test_advance_would_change_says_exactly_when_advance_changes_something(events, probe):
+    """The poll skips `advance` when this says False: it must be False only when advancing
+    would change neither the output nor the status (watchdog, debounce)."""
+    config = MtmStreamConfig(press_debounce=0.005, watchdog_timeout=0.03)
+    stream_filter = MtmStreamFilter(config)
+    t, stamp = 0.0, 10.0
+    for gap, kind in events:
+        t += gap
+        if kind == "pose":
+            stamp += 0.001
+            stream_filter.feed(t, pose(stamp))
+        elif kind == "press":
+            stream_filter.feed(t, make_button_datagram("PRESSED"))
+        elif kind == "release":
+            stream_filter.feed(t, make_button_datagram("RELEASED"))
+        else:
+            stream_filter.advance(t)
+        now = t + probe
+        advanced = stream_filter.copy()
+        advanced.advance(now)
+        changed = _observable(advanced) != _observable(stream_filter)
+        assert stream_filter.advance_would_change(now) == changed
 
 
 def test_watchdog_invalidates_after_timeout_and_holds_the_pose():
