@@ -264,9 +264,10 @@ def test_hardware_scenarios_build_against_loopback_peers(name, tmp_path):
 
 
 def test_fixture_and_generated_datagrams_drive_firmware_frames(write_log):
+    meshcat = Meshcat(port=0)
     with PtyFirmwarePeer() as peer:
-        scenario = loopback_scenario("hardware_firmware.yaml", peer.device_path)
-        rig = Rig(scenario)
+        scenario = loopback_scenario("hardware_firmware.yaml", peer.device_path, meshcat=True)
+        rig = Rig(scenario, meshcat=meshcat)
         dvrk = rig.dvrk
         try:
             dvrk.send_fixture()
@@ -281,6 +282,8 @@ def test_fixture_and_generated_datagrams_drive_firmware_frames(write_log):
             rig.stream(0.6, ramp(total, 0.45))
             rig.stream(0.15, lambda t: total)  # hold
             commanded = rig.translation("X_BP_commanded")
+            measured = rig.translation("X_BP_measured")
+            drawn = meshcat_translation(meshcat, "/drake/visualizer/sprk/top_plate")
             status = rig.status("platform_driver")
             assert rig.status("mtm").watchdog_trips == 0
         finally:
@@ -305,6 +308,9 @@ def test_fixture_and_generated_datagrams_drive_firmware_frames(write_log):
         last.translation_in[:2], np.round(final[:2] / INCH, 2), atol=1e-12
     )  # -0.09 in, +0.05 in
     np.testing.assert_allclose(commanded[:2], final[:2], atol=1e-9)  # guard passed it
+    # The platform as the firmware was last told (no feedback), drawn so in Meshcat.
+    np.testing.assert_allclose(measured[:2], last.translation_m[:2], atol=1e-6)
+    np.testing.assert_allclose(drawn, measured, atol=1e-9)
     # Every frame is the mapping of the newest datagram sent before it was written (to the
     # quantisation, plus the <= 2 ms the poll and the 1 kHz tick may lag).
     sent_times = np.array([t for t, _ in dvrk.sent])

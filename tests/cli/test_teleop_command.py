@@ -1,0 +1,82 @@
+"""`dwellcam teleop --scenario hardware_firmware.yaml` as a process, stopped by a real SIGINT
+(what Ctrl-C sends), against a loopback dVRK and a pty firmware peer."""
+
+import contextlib
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+from pydrake.common.yaml import yaml_dump_typed
+
+from dwellcam.analysis.dvrk_stream import make_button_datagram, make_pose_datagram
+from dwellcam.analysis.sprk_firmware import HOME_FRAME
+from dwellcam.analysis.sprk_firmware_peer import PtyFirmwarePeer
+from dwellcam.diagrams.teleop import load_scenario
+
+SCENARIO = Path(__file__).parents[2] / "models" / "scenarios" / "hardware_firmware.yaml"
+
+
+def free_udp_port() -> int:
+    with contextlib.closing(socket.socket(socket.AF_INET, socket.SOCK_DGRAM)) as sock:
+        sock.bind(("127.0.0.1", 0))
+        return sock.getsockname()[1]
+
+
+def wait_for(predicate, timeout: float) -> bool:
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if predicate():
+            return True
+        time.sleep(0.005)
+    return predicate()
+
+
+def test_teleop_command_on_hardware_stops_on_sigint_and_homes(tmp_path):
+    pose_port, button_port = free_udp_port(), free_udp_port()
+    with PtyFirmwarePeer() as peer:
+        scenario = load_scenario(SCENARIO)
+        scenario.mtm.pose_address = f"127.0.0.1:{pose_port}"
+        scenario.mtm.button_address = f"127.0.0.1:{button_port}"
+        scenario.platform.port = peer.device_path
+        scenario.camera = None
+        path = tmp_path / "rig.yaml"
+        path.write_text(yaml_dump_typed(scenario))
+        child = subprocess.Popen(
+            [sys.executable, "-m", "dwellcam", "teleop", "--scenario", str(path), "--no-meshcat"],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+        )
+        sender = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            # Running once the driver has homed the platform on opening the port.
+            assert wait_for(lambda: peer.snapshot()[0], timeout=60), "teleop never started"
+            p0 = np.array([0.0, -0.36, 0.13])
+            pose_to, button_to = ("127.0.0.1", pose_port), ("127.0.0.1", button_port)
+            for k in range(300):  # 1.2 s at 250 Hz: press at 40 ms, then 20 mm/s of master
+                t = 0.004 * k
+                p = p0 + [0.02 * max(t - 0.1, 0.0), 0.0, 0.0]
+                sender.sendto(make_pose_datagram(np.eye(3), p, 50.0 + t), pose_to)
+                if k == 10:
+                    sender.sendto(make_button_datagram("PRESSED", 50.04), button_to)
+                time.sleep(0.004)
+            child.send_signal(signal.SIGINT)  # Ctrl-C
+            output, _ = child.communicate(timeout=30)
+        finally:
+            sender.close()
+            if child.poll() is None:
+                child.kill()
+                child.communicate()
+        assert wait_for(lambda: peer.snapshot()[0][-1].frame == HOME_FRAME, timeout=2)
+        frames, _, violations = peer.snapshot()
+    assert child.returncode == 0, output
+    assert "stopped by ctrl-c" in output
+    assert violations == [] and frames[0].frame == HOME_FRAME
+    poses = [f for f in frames if f.frame != HOME_FRAME]
+    # ~22 mm of master -> about -4.4 mm of platform (-0.17 in) before the interrupt.
+    assert poses[-1].command.translation_in[0] <= -0.15
+    assert frames[-1].frame == HOME_FRAME and frames[-2].frame != HOME_FRAME
