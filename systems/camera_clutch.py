@@ -25,7 +25,8 @@ class CameraClutch(LeafSystem):
     present inputs show at the outputs without a period of delay: the step is computed once
     (a cache entry) for the outputs and stored by the periodic update every `period` s. The
     state is analysis/clutch.py's PackedClutch vector. An update that would store the value
-    already stored does nothing (EventStatus.DidNothing), so a resting rig recomputes nothing.
+    already stored does nothing (EventStatus.DidNothing): the state is not rewritten, and what
+    was computed from it in the same step stays valid.
     """
 
     def __init__(self, *, config: ClutchConfig, geometry: StewartGeometry, period: float):
@@ -66,7 +67,7 @@ class CameraClutch(LeafSystem):
     def _update(self, context, discrete_state):
         new = self._next.Eval(context)
         if np.array_equal(new, context.get_discrete_state(self._state).get_value()):
-            return EventStatus.DidNothing()  # steady: keep the caches computed from the state
+            return EventStatus.DidNothing()  # steady: leave the state (and its dependents) alone
         discrete_state.get_mutable_vector(self._state).SetFromVector(new)
         return EventStatus.Succeeded()
 

@@ -10,8 +10,7 @@ watchdog measures real packet arrival, which is what matters when the Diagram ru
 hardware. With the default clock each datagram is timed by the kernel's arrival stamp
 (``kernel_timestamps``), so a stall of this process is not mistaken for a silent dVRK. A
 poll that finds no datagram and no timer falling due (watchdog, debounce) leaves the state
-untouched (EventStatus.DidNothing), so what downstream systems computed from it stays
-cached.
+untouched (EventStatus.DidNothing): nothing is copied or invalidated downstream.
 
 Ports (outputs only):
 

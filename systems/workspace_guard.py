@@ -24,7 +24,8 @@ class WorkspaceGuard(LeafSystem):
     outputs show the step from the stored safe offsets (state, home at start) toward the
     present request; the periodic update stores it every `period` s, so speeds are limited
     per period. An update that would store the value already stored does nothing
-    (EventStatus.DidNothing), so a resting rig recomputes nothing.
+    (EventStatus.DidNothing): the state is not rewritten, and what was computed from it in
+    the same step stays valid.
     """
 
     def __init__(self, *, geometry: StewartGeometry, config: GuardConfig, period: float):
@@ -64,7 +65,7 @@ class WorkspaceGuard(LeafSystem):
     def _update(self, context, discrete_state):
         new = self._next.Eval(context)[:6]
         if np.array_equal(new, context.get_discrete_state(self._offsets).get_value()):
-            return EventStatus.DidNothing()  # steady: keep the caches computed from the state
+            return EventStatus.DidNothing()  # steady: leave the state (and its dependents) alone
         discrete_state.get_mutable_vector(self._offsets).SetFromVector(new)
         return EventStatus.Succeeded()
 
