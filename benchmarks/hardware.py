@@ -36,10 +36,11 @@ A step whose change is not written before the next step is counted in
 ``latency_missed_steps``.
 
 Missed frames (goal 0). For ``sustained_duration`` (60 s by default) at 1 kHz input the
-platform target runs round a circle about home (radius 8 mm, 0.045 m/s: below the guard's
-speed limit, and more than one 0.01 in code per 10 ms on some axis), so a changed frame is
-due in every 10 ms slot of the driver's 100 Hz rate limit. A missed frame is a slot without
-one: every gap between consecutive frames written counts round(gap / 10 ms) - 1.
+platform target runs round a circle about home (radius 8 mm, 0.049 m/s: just below the
+guard's speed limit, and at least one 0.01 in code on some axis in any 7.5 ms, the rate
+limiter's shortest interval), so a changed frame is due in every 10 ms slot of the
+driver's 100 Hz rate limit. A missed frame is a slot without one: every gap between
+consecutive frames written counts round(gap / 10 ms) - 1 (a frame 5 ms or more late counts).
 
 The machine's own scheduling noise is measured in the same run
 (``machine_sleep_1ms_overshoot_p99_ms``: how late a 1 ms sleep wakes, p99) with the load
@@ -124,7 +125,7 @@ def stimulus_params(scenario, kind: str, *, step_period: float = 0.06) -> dict:
         params["step_period"] = step_period
     else:
         params["radius"] = 0.008
-        params["speed"] = 0.045
+        params["speed"] = 0.049
     return params
 
 
