@@ -103,7 +103,17 @@ class Scenario:
     duration: float = 10.0
     """s of simulated time; .inf runs until Ctrl-C or the Meshcat stop button."""
     realtime_rate: float = 0.0
-    """Simulator target realtime rate; 0 runs as fast as possible (1.0 for hardware)."""
+    """Simulator target realtime rate; 0 runs as fast as possible. Hardware runs must use
+    1.0 (the guard's speed limits are per simulated second)."""
+
+    @property
+    def uses_hardware(self) -> bool:
+        """Whether any part is a hardware port (then only real time is allowed)."""
+        return (
+            isinstance(self.mtm, DvrkSocketMtm)
+            or isinstance(self.platform, (SprkFirmwareSerial, DynamixelServos))
+            or isinstance(self.camera, VideoCaptureCamera)
+        )
 
 
 def load_scenario(path: str | Path) -> Scenario:

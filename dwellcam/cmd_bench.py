@@ -12,6 +12,7 @@ BENCHMARKS = {
     "autocam": "latency from a 1080p image to the first platform command",
     "proposals": "region proposals per 1080p frame: improved vs paper-faithful",
     "record": "demonstrations per minute with 1 and 2 workers",
+    "hardware": "dVRK datagram -> SPRK serial frame latency (p50/p99) and missed frames, loopback",
 }
 
 
