@@ -72,6 +72,11 @@ class ClutchConfig:
     the right, as a moving endoscope would."""
     enabled: list[str] = dataclasses.field(default_factory=lambda: ["x", "y"])
     """Degrees of freedom passed to the platform, out of x, y, z, yaw."""
+    reanchor_at_press: bool = False
+    """Beyond the paper: at a pedal press, a held command outside the guard's box (the master
+    pushed past the workspace's edge) is pulled back to the box, so moving the master back
+    moves the platform at once instead of after the whole overshoot. The platform does not
+    jump (the guard held it at the edge). Off: exactly the paper's equations."""
 
     def validate(self) -> "ClutchConfig":
         if not (math.isfinite(self.scale) and self.scale > 0):
@@ -142,11 +147,17 @@ class ClutchState:
 
 
 def clutch_step(
-    state: ClutchState, T_mw_mc: np.ndarray, *, pedal_pressed: bool, valid: bool
+    state: ClutchState,
+    T_mw_mc: np.ndarray,
+    *,
+    pedal_pressed: bool,
+    valid: bool,
+    reanchor: tuple[ClutchConfig, np.ndarray] | None = None,
 ) -> ClutchState:
     """One control step: the new state after seeing the master pose and pedal.
 
     `pedal_pressed and valid` is the effective pedal; an invalid sample's pose is ignored.
+    reanchor: (config, box half-ranges (6,) of the guard) to apply `reanchor_at_press`.
     """
     valid = bool(valid) and bool(np.isfinite(T_mw_mc).all())
     changes = {}
@@ -160,15 +171,31 @@ def clutch_step(
         return state
     engaged = bool(pedal_pressed) and valid
     if engaged and not state.pressed:
-        return dataclasses.replace(
+        pressed = dataclasses.replace(
             state,
             pressed=True,
             T_mi_cp=state.T_mi_cp @ inverse(state.T_mw_cp) @ state.T_mw_cr,
             T_mw_cp=state.T_mw_mc_last,
         )
+        return pressed if reanchor is None else _reanchored(pressed, *reanchor)
     if state.pressed and not engaged:
         return dataclasses.replace(state, pressed=False, T_mw_cr=state.T_mw_mc_last)
     return state
+
+
+def _reanchored(state: ClutchState, config: ClutchConfig, box: np.ndarray) -> ClutchState:
+    """At a press: shifts T_mi_cp's translation so that the held translation command lies
+    in the box (T_sw_mc = T_sw_mw T_mw_mi T_mi_cp at the press; a translation Delta of T_mi_cp
+    moves it by R_sw_mw R_mw_mi Delta in sw)."""
+    held = command_offsets(state, config)[:3]
+    high = np.asarray(box, dtype=float)[:3]
+    shift = np.clip(held, -high, high) - held
+    if not np.any(shift):
+        return state
+    R = config.R_SwMw @ state.T_mw_mi[:3, :3]
+    T_mi_cp = state.T_mi_cp.copy()
+    T_mi_cp[:3, 3] += R.T @ (shift / config.scale)
+    return dataclasses.replace(state, T_mi_cp=T_mi_cp)
 
 
 def T_sw_mc(state: ClutchState, T_sw_mw: np.ndarray) -> np.ndarray:
@@ -218,8 +245,14 @@ class PackedClutch:
     _START = slice(74, 86)
     OFFSETS = slice(86, 92)
 
-    def __init__(self, config: ClutchConfig):
+    def __init__(self, config: ClutchConfig, *, box: np.ndarray | None = None):
+        """box: the guard's half-ranges (6,), used when config.reanchor_at_press."""
         self.config = config.validate()
+        self._reanchor = (
+            (self.config, np.asarray(box, dtype=float))
+            if config.reanchor_at_press and box is not None
+            else None
+        )
         self.T_sw_mw = config.T_SwMw
         self._axes = [i for axis, i in (("x", 0), ("y", 1), ("z", 2)) if axis in config.enabled]
         self._yaw = "yaw" in config.enabled
@@ -254,7 +287,11 @@ class PackedClutch:
         engaged = bool(pedal_pressed) and valid
         if not initialised or engaged != pressed:  # a transition: the reference path
             state = clutch_step(
-                self.state(vector), T_mw_mc, pedal_pressed=pedal_pressed, valid=valid
+                self.state(vector),
+                T_mw_mc,
+                pedal_pressed=pedal_pressed,
+                valid=valid,
+                reanchor=self._reanchor,
             )
             return self._pack(state)
         new = vector.copy()

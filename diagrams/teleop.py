@@ -217,7 +217,13 @@ def build_teleop(scenario: Scenario, *, meshcat: Meshcat | None = None) -> Teleo
     ports: list = []
     mtm = _add_mtm(builder, scenario, meshcat, ports)
     clutch = builder.AddNamedSystem(
-        "clutch", CameraClutch(config=scenario.clutch, geometry=geometry, period=period)
+        "clutch",
+        CameraClutch(
+            config=scenario.clutch,
+            geometry=geometry,
+            period=period,
+            guard_half_range=scenario.guard.half_range,
+        ),
     )
     guard = builder.AddNamedSystem(
         "guard", WorkspaceGuard(geometry=geometry, config=scenario.guard, period=period)

@@ -25,14 +25,22 @@ class CameraClutch(LeafSystem):
     A discrete system x[k+1] = step(x[k], u[k]) with the outputs read off x[k+1], so the
     present inputs show at the outputs without a period of delay: the step is computed once
     (a cache entry) for the outputs and stored by the periodic update every `period` s. The
-    state is analysis/clutch.py's PackedClutch vector. An update that would store the value
+    state is analysis/clutch.py's PackedClutch vector. guard_half_range (6,): the guard's box,
+    for config.reanchor_at_press. An update that would store the value
     already stored does nothing (EventStatus.DidNothing): the state is not rewritten, and what
     was computed from it in the same step stays valid.
     """
 
-    def __init__(self, *, config: ClutchConfig, geometry: StewartGeometry, period: float):
+    def __init__(
+        self,
+        *,
+        config: ClutchConfig,
+        geometry: StewartGeometry,
+        period: float,
+        guard_half_range=None,
+    ):
         super().__init__()
-        self._clutch = PackedClutch(config)
+        self._clutch = PackedClutch(config, box=guard_half_range)
         self._home = geometry.home_height
         self._X_MwM = self.DeclareAbstractInputPort("X_MwM", AbstractValue.Make(RigidTransform()))
         self._pedal = self.DeclareVectorInputPort("camera_pedal", 1)

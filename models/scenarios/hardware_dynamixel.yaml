@@ -30,6 +30,7 @@ clutch:
   scale: 0.2                     # platform translation per master translation
   R_SwMw_rpy_deg: [0.0, 0.0, 180.0]  # the paper's 180 deg turn between master and platform
   enabled: [x, y]                # 2D pans
+  reanchor_at_press: true        # beyond the paper: forget an overshoot past the edge at a press
 
 guard:
   # Half-ranges about home [x, y, z m; roll, pitch, yaw rad]: the certified +-12 mm square.

@@ -3,6 +3,7 @@
 mtm: !ScriptedMtm
   script_file: demo_motion.csv
 clutch:
+  reanchor_at_press: true   # beyond the paper: an overshoot past the workspace edge is forgotten at the next press
   scale: 0.2
   enabled: [x, y]
 guard:

@@ -187,3 +187,48 @@ def test_config_validation():
         ClutchConfig(enabled=["roll"]).validate()
     with pytest.raises(ValueError, match="scale"):
         ClutchConfig(scale=0).validate()
+
+
+def test_reanchor_at_press_forgets_an_overshoot_beyond_the_box():
+    box = np.array([0.012, 0.012, 0.0, 0.0, 0.0, 0.0])
+    exact = ClutchConfig()
+    reanchoring = ClutchConfig(reanchor_at_press=True)
+    results = {}
+    for name, config in (("paper", exact), ("reanchor", reanchoring)):
+        packed = PackedClutch(config, box=box)
+        v = packed.initial_vector()
+        path = [
+            ([0, 0, 0], True),
+            ([0.3, 0, 0], True),  # flung: command -60 mm in x
+            ([0.3, 0, 0], False),
+            ([0.3, 0, 0], True),  # release, press again
+            ([0.25, 0, 0], True),
+        ]  # hand back by 5 cm: platform +10 mm
+        for xyz, pedal in path:
+            v = packed.step(v, master_pose(xyz), pedal_pressed=pedal, valid=True)
+            if not pedal:
+                held = packed.offsets(v).copy()
+            if pedal and xyz == [0.3, 0, 0] and "held" in locals():
+                at_press = packed.offsets(v).copy()
+        results[name] = (held, at_press, packed.offsets(v).copy())
+        del held
+    held, at_press, after = results["paper"]
+    np.testing.assert_allclose(held[0], -0.06)
+    np.testing.assert_allclose(after[0], -0.05)  # still far outside: the guard holds the edge
+    held, at_press, after = results["reanchor"]
+    np.testing.assert_allclose(at_press[0], -0.012)  # pulled back to the edge at the press
+    np.testing.assert_allclose(after[0], -0.002)  # the hand's 5 cm back move counts at once
+    # Inside the box nothing changes: the re-anchoring clutch equals the paper's.
+    for config in (exact, reanchoring):
+        packed = PackedClutch(config, box=box)
+        v = packed.initial_vector()
+        for xyz, pedal in (
+            ([0, 0, 0], True),
+            ([0.02, 0.01, 0], True),
+            ([0.02, 0.01, 0], False),
+            ([0.0, 0.0, 0], True),
+            ([0.01, 0, 0], True),
+        ):
+            v = packed.step(v, master_pose(xyz), pedal_pressed=pedal, valid=True)
+        results[config.reanchor_at_press] = packed.offsets(v)
+    np.testing.assert_allclose(results[False], results[True])
