@@ -75,6 +75,79 @@ def _rgb(image) -> np.ndarray:
     return np.array(image.data[..., :3], dtype=np.uint8)
 
 
+class TrajectorySampler:
+    """Collects a station's ports (SAMPLED_PORTS) into the dataset's trajectory arrays."""
+
+    def __init__(self, *, subsystem: str | None = None):
+        """subsystem: the station's name when it is inside a bigger Diagram."""
+        self._samples = {key: [] for key in ("t", *SAMPLED_PORTS)}
+        self._subsystem = subsystem
+
+    def __len__(self) -> int:
+        return len(self._samples["t"])
+
+    def sample(self, diagram, context) -> None:
+        self._samples["t"].append(context.get_time())
+        if self._subsystem is not None:
+            diagram = diagram.GetSubsystemByName(self._subsystem)
+            context = diagram.GetMyContextFromRoot(context)
+        for key, port in SAMPLED_PORTS.items():
+            value = diagram.GetOutputPort(port).Eval(context)
+            self._samples[key].append(
+                value.GetAsMatrix4() if hasattr(value, "GetAsMatrix4") else np.array(value)
+            )
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        trajectory = {
+            key: np.asarray(values, dtype=float).reshape(len(values), *np.shape(values[0]))
+            for key, values in self._samples.items()
+        }
+        for key in ("pedal", "engaged"):
+            trajectory[key] = trajectory[key].reshape(-1)
+        return trajectory
+
+
+def camera_meta(station, *, image_size: tuple[int, int] | None = None) -> dict:
+    """The dataset's camera record of a station (intrinsics, lens poses, plane height).
+    image_size (width, height): the images' actual size, when a capture device delivers
+    another size than the camera model's (the field of view is kept, K rescaled)."""
+    camera = station.camera
+    if image_size is not None and tuple(image_size) != (camera.width_px, camera.height_px):
+        camera = camera.with_size(*image_size)
+    meta = {
+        "width_px": camera.width_px,
+        "height_px": camera.height_px,
+        "K": camera.intrinsics.tolist(),
+        "X_WC_left": station.X_WC["left"].tolist(),
+        "plane_height_W": station.plane_height_W,
+        "fov_m": [camera.fov_width, camera.fov_height],
+    }
+    if "right" in station.X_WC:
+        meta["X_WC_right"] = station.X_WC["right"].tolist()
+    return meta
+
+
+def ground_truth_bodies(scene, camera, X_WC, X_WP, *, targets) -> tuple[list[dict], dict]:
+    """The dataset's body records and masks (the analytic ground truth of analysis/scene)."""
+    bodies, masks = [], {}
+    for body, truth in zip(scene.bodies, ground_truth(scene, camera, X_WC, X_WP), strict=True):
+        if truth.box_xywh_px is None:
+            continue  # not in view at all (the generator keeps bodies in view)
+        bodies.append(
+            {
+                "name": body.name,
+                "color": body.color,
+                "shape": body.shape,
+                "is_target": body.name in set(targets),
+                "box": [int(v) for v in truth.box_xywh_px],
+                "center_px": [float(v) for v in truth.center_px],
+                "mask_file": f"masks/{body.name}.png",
+            }
+        )
+        masks[body.name] = truth.mask
+    return bodies, masks
+
+
 def record_demonstration(
     config: RecordingConfig, experiment: int, seed: int, root: str | Path
 ) -> str:
@@ -129,41 +202,14 @@ def record_demonstration(
             rng,
         )
     X_WP = diagram.GetOutputPort("X_BP_measured").Eval(context).GetAsMatrix4()
-    truths = ground_truth(generated.scene, config.camera, station.X_WC["left"], X_WP)
-
-    samples = {key: [] for key in ("t", *SAMPLED_PORTS)}
+    bodies, masks = ground_truth_bodies(
+        generated.scene, config.camera, station.X_WC["left"], X_WP, targets=generated.targets
+    )
+    sampler = TrajectorySampler()
     steps = math.floor(plan.duration / config.sample_period + 1e-9) + 1
     for k in range(steps):
         simulator.AdvanceTo(k * config.sample_period)
-        samples["t"].append(context.get_time())
-        for key, port in SAMPLED_PORTS.items():
-            value = diagram.GetOutputPort(port).Eval(context)
-            samples[key].append(value.GetAsMatrix4() if hasattr(value, "GetAsMatrix4") else value)
-    trajectory = {
-        key: np.asarray(values, dtype=float).reshape(len(values), *np.shape(values[0]))
-        for key, values in samples.items()
-    }
-    for key in ("pedal", "engaged"):
-        trajectory[key] = trajectory[key].reshape(-1)
-
-    targets = set(generated.targets)
-    bodies, masks = [], {}
-    for body, truth in zip(generated.scene.bodies, truths, strict=True):
-        if truth.box_xywh_px is None:
-            continue  # not in view at all (the generator keeps bodies in view)
-        bodies.append(
-            {
-                "name": body.name,
-                "color": body.color,
-                "shape": body.shape,
-                "is_target": body.name in targets,
-                "box": [int(v) for v in truth.box_xywh_px],
-                "center_px": [float(v) for v in truth.center_px],
-                "mask_file": f"masks/{body.name}.png",
-            }
-        )
-        masks[body.name] = truth.mask
-    camera = config.camera
+        sampler.sample(diagram, context)
     meta = {
         "source": "simulation",
         "experiment": experiment,
@@ -171,15 +217,7 @@ def record_demonstration(
         "task": {1: "centre the blue body", 2: "centre every blue body", 3: "centre the circle"}[
             experiment
         ],
-        "camera": {
-            "width_px": camera.width_px,
-            "height_px": camera.height_px,
-            "K": camera.intrinsics.tolist(),
-            "X_WC_left": station.X_WC["left"].tolist(),
-            "X_WC_right": station.X_WC["right"].tolist(),
-            "plane_height_W": station.plane_height_W,
-            "fov_m": [camera.fov_width, camera.fov_height],
-        },
+        "camera": camera_meta(station),
         "scene_yaml": generated.scene.dumps(),
         "expert": {
             "tour": plan.tour,
@@ -189,7 +227,7 @@ def record_demonstration(
         "bodies": bodies,
     }
     write_demonstration(
-        root, name, meta=meta, left=left, right=right, trajectory=trajectory, masks=masks
+        root, name, meta=meta, left=left, right=right, trajectory=sampler.arrays(), masks=masks
     )
     return name
 

@@ -19,11 +19,14 @@ import threading
 import time
 from pathlib import Path
 
+import numpy as np
 from pydrake.geometry import Meshcat
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
-from dwellcam.diagrams.teleop import Scenario, TeleopStation, build_teleop
+from dwellcam.analysis.dataset import DatasetWriter
+from dwellcam.diagrams.recorder import TrajectorySampler, camera_meta, ground_truth_bodies
+from dwellcam.diagrams.teleop import Scenario, SimulatedEndoscope, TeleopStation, build_teleop
 
 STOP_BUTTON = "Stop"
 _log = logging.getLogger(__name__)
@@ -47,6 +50,9 @@ def run_teleop(
     video_fps: float = 10.0,
     step: float = 0.1,
     on_station=None,
+    record: Path | None = None,
+    record_name: str | None = None,
+    sample_period: float = 0.02,
 ) -> RunResult:
     """Builds and runs the scenario's station; see the module docstring.
 
@@ -57,6 +63,10 @@ def run_teleop(
       video: write the left camera's frames (mp4 via OpenCV) at video_fps of simulated time.
       step: s of simulated time between checks of the stop button.
       on_station: optional callback(station, diagram) before the run starts (tests, logging).
+      record: a dataset folder: the run is saved as one demonstration (first images,
+        trajectory sampled every sample_period s; ground-truth bodies in simulation, none on
+        hardware), also when stopped by Ctrl-C or the stop button.
+      record_name: the demonstration's folder name (default: teleop_<date>_<time>).
     """
     duration = scenario.duration if duration is None else duration
     if scenario.uses_hardware and scenario.realtime_rate != 1.0:
@@ -99,10 +109,16 @@ def run_teleop(
         start = time.perf_counter()
         stopped_by = "duration"
         context = simulator.get_context()
+        recording = None
+        if record is not None:
+            recording = _TeleopRecording(scenario, station, diagram, context)
+            step = min(step, sample_period)
         try:
             while context.get_time() < duration:
                 target = min(duration, context.get_time() + step)
                 simulator.AdvanceTo(target)
+                if recording is not None:
+                    recording.sampler.sample(diagram, context)
                 if meshcat is not None and meshcat.GetButtonClicks(STOP_BUTTON) > 0:
                     stopped_by = "stop button"
                     break
@@ -118,6 +134,8 @@ def run_teleop(
                 _write_text(meshcat_html, meshcat.StaticHtml())
             if meshcat is not None:
                 meshcat.DeleteButton(STOP_BUTTON, strict=False)
+            if recording is not None:
+                recording.save(record, record_name)
         _log.info("stopped by %s at t = %.3f s", stopped_by, context.get_time())
         return RunResult(simulated_time=context.get_time(), wall_time=wall, stopped_by=stopped_by)
     finally:
@@ -139,6 +157,63 @@ def _close_deferring_ctrl_c(station: TeleopStation) -> None:
         signal.signal(signal.SIGINT, signal.default_int_handler if previous is None else previous)
     if pending:
         raise KeyboardInterrupt
+
+
+class _TeleopRecording:
+    """A teleoperation run recorded as a demonstration (analysis/dataset.py's format)."""
+
+    def __init__(self, scenario: Scenario, station: TeleopStation, diagram, context):
+        if "color_image_left" not in _output_names(station):
+            raise ValueError("recording a run needs a camera in the scenario")
+        inner = diagram.GetSubsystemByName("station").GetMyContextFromRoot(context)
+        self.scenario = scenario
+        self.station = station
+        self.left = np.array(
+            station.diagram.GetOutputPort("color_image_left").Eval(inner).data[..., :3]
+        )
+        self.right = None
+        if "color_image_right" in _output_names(station):
+            image = station.diagram.GetOutputPort("color_image_right").Eval(inner)
+            self.right = np.array(image.data[..., :3])
+        self.X_WP = station.diagram.GetOutputPort("X_BP_measured").Eval(inner).GetAsMatrix4()
+        self.sampler = TrajectorySampler(subsystem="station")
+        self.sampler.sample(diagram, context)
+
+    def save(self, root: Path, name: str | None) -> None:
+        if len(self.sampler) < 2:
+            _log.warning("nothing recorded: the run ended before a second sample")
+            return
+        name = name or time.strftime("teleop_%Y%m%d_%H%M%S")
+        simulated = isinstance(self.scenario.camera, SimulatedEndoscope)
+        bodies, masks = [], {}
+        if simulated:  # the twin knows its bodies; a teleoperation run has no task targets
+            bodies, masks = ground_truth_bodies(
+                self.station.scene,
+                self.station.camera,
+                self.station.X_WC["left"],
+                self.X_WP,
+                targets=[],
+            )
+        meta = {
+            "source": "hardware" if self.scenario.uses_hardware else "simulation",
+            "task": "teleoperation",
+            "camera": camera_meta(
+                self.station, image_size=(self.left.shape[1], self.left.shape[0])
+            ),
+            "bodies": bodies,
+        }
+        if simulated:
+            meta["scene_yaml"] = self.station.scene.dumps()
+        writer = DatasetWriter(root)
+        writer.write(
+            name,
+            meta=meta,
+            left=self.left,
+            right=self.right,
+            trajectory=self.sampler.arrays(),
+            masks=masks,
+        )
+        _log.info("recorded the run as %s", Path(root) / name)
 
 
 def _output_names(station: TeleopStation) -> set[str]:

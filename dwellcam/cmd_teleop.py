@@ -34,6 +34,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--video", type=Path, default=None, help="write the left endoscope camera's frames (mp4)"
     )
+    parser.add_argument(
+        "--record",
+        type=Path,
+        default=None,
+        metavar="DIR",
+        help="save the run as a demonstration in this dataset folder",
+    )
     parser.add_argument("--no-meshcat", action="store_true", help="run without visualisation")
     parser.add_argument(
         "--meshcat-port",
@@ -58,6 +65,7 @@ def run(args: argparse.Namespace) -> int:
         duration=args.duration,
         meshcat_html=args.meshcat_html,
         video=args.video,
+        record=args.record,
     )
     print(
         f"ran {result.simulated_time:.2f} s of simulated time in {result.wall_time:.2f} s "

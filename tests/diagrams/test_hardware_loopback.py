@@ -57,7 +57,7 @@ def fixture_pose():
 def write_video(path: Path, frames: int = 6) -> Path:
     writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 30, (32, 16))
     for k in range(frames):
-        writer.write(np.full((16, 32, 3), 40 * k, np.uint8))
+        writer.write(np.full((16, 32, 3), (40 * k) % 256, np.uint8))
     writer.release()
     return path
 
@@ -409,6 +409,9 @@ def test_faults_through_the_whole_diagram_never_leave_the_box(tmp_path, write_lo
     os.symlink(first.device_path, link)
     second = None
     scenario = loopback_scenario("hardware_firmware.yaml", str(link))
+    # The paper's clutch exactly (the shipped file re-anchors at a press, tested in
+    # tests/analysis/test_clutch.py): the fling below stays in the clutch's target.
+    scenario.clutch.reanchor_at_press = False
     rig = Rig(scenario)
     dvrk = rig.dvrk
     rng = np.random.default_rng(11)
@@ -716,3 +719,43 @@ def test_run_teleop_stop_button_homes_dynamixel_and_meshcat_shows_it(monkeypatch
     assert list(goals[-1]) == ticks_of(home.angles, geometry)
     assert not any(s.torque_enabled for s in servos.servos.values())
     assert "Stop" not in meshcat.GetButtonNames()
+
+
+def test_a_hardware_run_is_recorded_in_the_dataset_format(tmp_path):
+    """A real-time run over loopback (dVRK datagrams, firmware on a pty, a video file as the
+    endoscope) saved as a demonstration that the learning code reads like a simulated one."""
+    from dwellcam.analysis.dataset import open_dataset
+    from dwellcam.analysis.experiments import extract_candidates
+    from dwellcam.analysis.viewpoint_model import improved_pipeline
+
+    video = write_video(tmp_path / "endoscope.avi", frames=60)
+    with PtyFirmwarePeer() as peer:
+        scenario = loopback_scenario("hardware_firmware.yaml", peer.device_path, video=video)
+        stop = threading.Event()
+        threads = []
+
+        def start(station, _diagram):
+            mtm = station.diagram.GetSubsystemByName("mtm")
+            threads.append(streaming_thread((mtm.pose_address, mtm.button_address), stop))
+
+        try:
+            run_teleop(
+                scenario,
+                meshcat=None,
+                on_station=start,
+                duration=0.8,
+                record=tmp_path / "data",
+                record_name="bench_run",
+            )
+        finally:
+            stop.set()
+            for thread in threads:
+                thread.join()
+    demo = open_dataset(tmp_path / "data").load("bench_run")
+    assert demo.meta["source"] == "hardware" and demo.bodies == []
+    assert demo.left.shape == (16, 32, 3)  # the video file's frame size
+    assert 30 <= len(demo.times) <= 45  # 0.8 s at 50 Hz
+    assert demo.trajectory["engaged"].max() == 1.0
+    # The firmware was told -0.2 x the master's x motion (up to 8 mm): it moved.
+    assert demo.X_BP[-1, 0, 3] < demo.X_BP[0, 0, 3] - 5e-4
+    extract_candidates(demo, improved_pipeline())  # the learning code takes it as it is
