@@ -229,6 +229,10 @@ def run_autocam(
 ) -> AutocamRun:
     """Runs until the tour is done (plus a short hold) or the duration; draws the chosen
     viewpoints in Meshcat; returns the outcome."""
+    if station.ports and realtime_rate != 1.0:
+        raise ValueError(
+            "an autocam with hardware ports must run in real time (realtime_rate: 1.0)"
+        )
     diagram = station.diagram
     simulator = Simulator(diagram)
     simulator.set_target_realtime_rate(realtime_rate)
