@@ -674,15 +674,18 @@ def test_run_teleop_stop_button_homes_dynamixel_and_meshcat_shows_it(monkeypatch
     threads, seen = [], {}
 
     class ClickingSimulator(Simulator):
-        """The browser's Stop click arrives between steps after 1 s (Meshcat's calls must
-        come from the thread that made it: this one)."""
+        """The browser's Stop click arrives between steps once the platform has followed
+        the master (after 1 s; by 3 s at the latest, on a loaded machine), from this thread
+        (Meshcat's calls must come from the thread that made it)."""
 
         def AdvanceTo(self, t):
             status = super().AdvanceTo(t)
-            if t >= 1.0 and "X_BP" not in seen:
-                station = seen["station"]
-                context = station.diagram.GetMyContextFromRoot(self.get_context())
-                seen["X_BP"] = station.diagram.GetOutputPort("X_BP_measured").Eval(context)
+            station = seen["station"]
+            context = station.diagram.GetMyContextFromRoot(self.get_context())
+            X_BP = station.diagram.GetOutputPort("X_BP_measured").Eval(context)
+            followed = abs(X_BP.translation()[0] + 0.0016) < 2e-4
+            if t >= 1.0 and (followed or t >= 3.0) and "X_BP" not in seen:
+                seen["X_BP"] = X_BP
                 seen["drawn"] = meshcat_translation(meshcat, "/drake/visualizer/sprk/top_plate")
                 meshcat._InjectWebsocketMessage(message=stop_button_message())
             return status
@@ -704,7 +707,7 @@ def test_run_teleop_stop_button_homes_dynamixel_and_meshcat_shows_it(monkeypatch
                 thread.join()
         goals = list(servos.sync_write_goals)
         geometry = seen["station"].geometry
-    assert result.stopped_by == "stop button" and 1.0 <= result.simulated_time <= 1.1
+    assert result.stopped_by == "stop button" and 1.0 <= result.simulated_time <= 3.1
     # Near real time only: the dynamixel-sdk busy-waits for each reply, which here comes
     # from a thread of this process (the GIL); on the rig the bus answers in hardware.
     assert result.simulated_time / result.wall_time > 0.75
