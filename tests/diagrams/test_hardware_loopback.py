@@ -617,9 +617,19 @@ def test_run_teleop_real_time_ctrl_c_holds_homes_and_closes():
         def start(station, _diagram):
             mtm = station.diagram.GetSubsystemByName("mtm")
             addresses.append(mtm.pose_address)
+
             # Ctrl-C: SIGINT's KeyboardInterrupt in the main thread, mid-run.
+            def interrupt_once_followed():
+                # On a loaded machine the motion can lag the thread's clock: Ctrl-C comes
+                # once the firmware has been told the end of the motion (2 s at most).
+                wait_for(lambda: any(
+                    abs(f.command.translation_m[0] + 0.0016) < 0.5 * CODE_M
+                    for f in pose_frames(peer.snapshot()[0])
+                ), timeout=2.0)  # fmt: skip
+                _thread.interrupt_main()
+
             threads.append(streaming_thread(
-                (mtm.pose_address, mtm.button_address), stop, then=_thread.interrupt_main,
+                (mtm.pose_address, mtm.button_address), stop, then=interrupt_once_followed,
                 after=0.8,
             ))  # fmt: skip
 
@@ -632,7 +642,7 @@ def test_run_teleop_real_time_ctrl_c_holds_homes_and_closes():
         assert wait_for(lambda: peer.snapshot()[0][-1].frame == HOME_FRAME)
         frames, _, violations = peer.snapshot()
     assert result.stopped_by == "ctrl-c"
-    assert 0.5 <= result.simulated_time <= 1.2  # (the thread's clock started before it)
+    assert 0.5 <= result.simulated_time <= 3.2  # (the thread's clock started before it)
     assert result.simulated_time / result.wall_time > 0.9  # real time (it cannot run ahead)
     assert violations == [] and frames[0].frame == HOME_FRAME
     # Followed the master while running, then held, then homed last.
