@@ -38,6 +38,7 @@ from dwellcam.diagrams.rig import (
     CameraVariant,
     DynamixelServos,
     PlatformVariant,
+    PortOwner,
     RigHandles,
     SimulatedEndoscope,
     SimulatedPlatform,
@@ -45,6 +46,7 @@ from dwellcam.diagrams.rig import (
     add_platform,
     add_twin_and_camera,
     load_scene,
+    load_yaml_scenario,
     resolve_path,
 )
 from dwellcam.systems.region_proposer import RegionProposer
@@ -74,39 +76,24 @@ class AutocamScenario:
 
 
 def load_autocam_scenario(path: str | Path) -> AutocamScenario:
-    from pydrake.common.yaml import yaml_load_typed
-
-    path = Path(path)
-    try:
-        scenario = yaml_load_typed(schema=AutocamScenario, filename=str(path))
-    except Exception as error:
-        raise ValueError(f"{path}: not a valid autocam scenario: {error}") from error
-    for field in ("geometry_file", "model_file", "scene_file"):
-        text = getattr(scenario, field)
-        if text and not text.startswith("package://") and not Path(text).is_absolute():
-            setattr(scenario, field, str((path.parent / text).resolve()))
-    return scenario
+    """Loads an autocam scenario file; relative paths are relative to the file."""
+    fields = ("geometry_file", "model_file", "scene_file")
+    return load_yaml_scenario(
+        path,
+        AutocamScenario,
+        kind="autocam",
+        path_fields=lambda scenario: ((scenario, f) for f in fields),
+    )
 
 
 @dataclasses.dataclass
-class AutocamStation:
+class AutocamStation(PortOwner):
     diagram: Diagram
     geometry: StewartGeometry
     scene: PhantomScene
     model: ViewpointModel
     rig: RigHandles
     ports: list
-
-    def close(self) -> None:
-        for system in self.ports:
-            system.close()
-        self.ports.clear()
-
-    def __enter__(self) -> "AutocamStation":
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self.close()
 
 
 def build_autocam(

@@ -87,6 +87,42 @@ def resolve_path(text: str) -> Path:
     return path
 
 
+def load_yaml_scenario(path: str | Path, schema, *, kind: str, path_fields) -> object:
+    """Loads a scenario file of the dataclass `schema`; the file references it names (a
+    callable giving (object, field name) pairs of the loaded scenario) are made absolute,
+    relative to the file (package://dwellcam/... stays as it is)."""
+    from pydrake.common.yaml import yaml_load_typed
+
+    path = Path(path)
+    try:
+        scenario = yaml_load_typed(schema=schema, filename=str(path))
+    except Exception as error:
+        raise ValueError(f"{path}: not a valid {kind} scenario: {error}") from error
+    for owner, field in path_fields(scenario):
+        text = getattr(owner, field)
+        if text and not text.startswith("package://") and not Path(text).is_absolute():
+            setattr(owner, field, str((path.parent / text).resolve()))
+    return scenario
+
+
+class PortOwner:
+    """A built station's hardware port systems (`ports`), closed together; also a context
+    manager. Drivers home the platform when they close (when configured so)."""
+
+    ports: list
+
+    def close(self) -> None:
+        for system in self.ports:
+            system.close()
+        self.ports.clear()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
 def load_scene(*, scene: PhantomScene | None, scene_file: str) -> PhantomScene:
     """A scenario's phantom: inline, or loaded from scene_file."""
     if scene is not None:

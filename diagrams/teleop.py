@@ -41,6 +41,7 @@ from dwellcam.diagrams.rig import (  # noqa: F401 (re-exported: the scenario's Y
     CameraVariant,
     DynamixelServos,
     PlatformVariant,
+    PortOwner,
     SimulatedEndoscope,
     SimulatedPlatform,
     SprkFirmwareSerial,
@@ -49,6 +50,7 @@ from dwellcam.diagrams.rig import (  # noqa: F401 (re-exported: the scenario's Y
     add_platform,
     add_twin_and_camera,
     load_scene,
+    load_yaml_scenario,
     resolve_path,
 )
 from dwellcam.systems import dvrk_socket_mtm as dvrk_socket_mtm_system
@@ -118,29 +120,14 @@ class Scenario:
 
 def load_scenario(path: str | Path) -> Scenario:
     """Loads a scenario YAML file; relative paths inside it are relative to the file."""
-    from pydrake.common.yaml import yaml_load_typed
 
-    path = Path(path)
-    try:
-        scenario = yaml_load_typed(schema=Scenario, filename=str(path))
-    except Exception as error:
-        raise ValueError(f"{path}: not a valid teleop scenario: {error}") from error
-    return _absolutise_paths(scenario, base_dir=path.parent)
+    def path_fields(scenario: Scenario):
+        yield scenario, "geometry_file"
+        yield scenario, "scene_file"
+        if isinstance(scenario.mtm, ScriptedMtm):
+            yield scenario.mtm, "script_file"
 
-
-def _absolutise_paths(scenario: Scenario, *, base_dir: Path) -> Scenario:
-    """Makes the scenario's relative file references absolute (relative to base_dir)."""
-
-    def fix(text: str) -> str:
-        if not text or text.startswith("package://") or Path(text).is_absolute():
-            return text
-        return str((base_dir / text).resolve())
-
-    scenario.geometry_file = fix(scenario.geometry_file)
-    scenario.scene_file = fix(scenario.scene_file)
-    if isinstance(scenario.mtm, ScriptedMtm):
-        scenario.mtm.script_file = fix(scenario.mtm.script_file)
-    return scenario
+    return load_yaml_scenario(path, Scenario, kind="teleop", path_fields=path_fields)
 
 
 def scenario_scene(scenario: Scenario) -> PhantomScene:
@@ -152,7 +139,7 @@ def scenario_scene(scenario: Scenario) -> PhantomScene:
 
 
 @dataclasses.dataclass
-class TeleopStation:
+class TeleopStation(PortOwner):
     """The built Diagram and handles to its parts."""
 
     diagram: Diagram
@@ -168,18 +155,6 @@ class TeleopStation:
     """Foreign-body name -> render label in the label image (simulated camera)."""
     ports: list = dataclasses.field(default_factory=list)
     """Hardware port systems (closed by `close`)."""
-
-    def close(self) -> None:
-        """Closes the hardware ports (drivers home the platform first when configured)."""
-        for system in self.ports:
-            system.close()
-        self.ports.clear()
-
-    def __enter__(self) -> "TeleopStation":
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self.close()
 
 
 def _add_mtm(builder: DiagramBuilder, scenario: Scenario, meshcat: Meshcat | None, ports: list):
