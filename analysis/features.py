@@ -1,4 +1,4 @@
-"""Features of candidate regions (paper section IV-D), the paper's set and an extended one.
+"""Features of candidate regions (paper section IV-D): the paper's set and our extensions.
 
 ``paper`` (7 features, the paper's list):
     ``area_px`` (contour area, px^2), ``perimeter_px`` (closed contour length),
@@ -28,6 +28,22 @@
     ``blue_share`` (dominated-pixel shares), ``highlight_share`` (near-white: S < 0.25 and
     V > 0.85), ``hue_00`` .. ``hue_11`` (12-bin hue histogram of chromatic pixels, S >= 0.25,
     bins of 30 deg starting at 0 deg = red, as shares of the mask).
+
+``compact`` (12, a subset of the extended set): ``area_px``, ``circularity``, ``solidity``,
+    ``extent``, ``elongation``, ``n_vertices``, ``hue_cos``, ``hue_sin``, ``mean_saturation``,
+    ``red_share``, ``green_share``, ``blue_share``.
+
+``robust`` (12, the improved pipeline's): the compact set with its outline-based shape
+    features replaced by ones of the region's convex hull, which a jagged outline barely moves
+    (on the renders, highlights that reach a body's outline, the dark side wall of an off-axis
+    body and the full-resolution refinement bite into it: a disc's ``circularity`` fell to
+    0.75-0.8, a rectangle's is ~0.75; the hull's stays at 0.98-1.0 against <= 0.82):
+    ``hull_circularity`` (4 pi area / perimeter^2 of the hull: a disc 1, a w x h rectangle
+    pi w h / (w + h)^2), ``rect_fill`` (hull area / minimum-area rectangle: a disc pi / 4, a
+    rectangle 1), ``ellipse_fill`` (hull area / area of the ellipse least-squares fitted to
+    the hull's outline sampled every pixel: a disc or ellipse 1, a rectangle ~0.9),
+    ``hull_vertices`` (vertices of approxPolyDP of the hull at 0.02 of its perimeter: a
+    rectangle 4, a disc 8), then ``area_px``, ``elongation`` and the compact colour features.
 
 Features are float64; area-like features are in pixels of the image given (so keep one image
 size per dataset; the ranker standardises them).
@@ -81,16 +97,35 @@ COMPACT_FEATURES = (
     "blue_share",
 )
 """Scale-free shape and colour descriptors plus size: few enough for a 100-sample training
-set (the improved pipeline's default); a subset of the extended set."""
+set; a subset of the extended set."""
+
+ROBUST_SHAPE = ("hull_circularity", "rect_fill", "ellipse_fill", "hull_vertices")
+ROBUST_FEATURES = (
+    "area_px",
+    *ROBUST_SHAPE,
+    "elongation",
+    "hue_cos",
+    "hue_sin",
+    "mean_saturation",
+    "red_share",
+    "green_share",
+    "blue_share",
+)
+"""The compact set with its outline-sensitive shape features replaced by convex-hull ones (module
+docstring): the improved pipeline's set."""
 
 FEATURE_SETS = {
     "paper": PAPER_FEATURES,
     "extended": PAPER_FEATURES + EXTENDED_EXTRA,
     "compact": COMPACT_FEATURES,
+    "robust": ROBUST_FEATURES,
 }
 
 APPROX_EPSILON = 0.005
 """approxPolyDP epsilon as a share of the contour's perimeter (module docstring)."""
+HULL_EPSILON = 0.02
+"""approxPolyDP epsilon of ``hull_vertices``, as a share of the hull's perimeter: a rectangle
+gives 4, a disc 8."""
 
 
 def feature_names(feature_set: str = "paper") -> tuple[str, ...]:
@@ -199,6 +234,35 @@ def _extended_features(image_rgb: np.ndarray, region: Region) -> list[float]:
     return [circularity, solidity, extent, elongation, n_vertices, *hu, *colour]
 
 
+def _densify(polygon: np.ndarray, step_px: float = 1.0) -> np.ndarray:
+    """(M, 2) float32 points along a closed polygon's edges, about step_px apart."""
+    p = np.asarray(polygon, dtype=np.float64).reshape(-1, 2)
+    q = np.roll(p, -1, axis=0)
+    counts = np.maximum(1, np.ceil(np.linalg.norm(q - p, axis=1) / step_px)).astype(int)
+    t = np.concatenate([np.arange(n) / n for n in counts])
+    start = np.repeat(p, counts, axis=0)
+    return (start + t[:, None] * (np.repeat(q, counts, axis=0) - start)).astype(np.float32)
+
+
+def _robust_shape_features(region: Region) -> list[float]:
+    """ROBUST_SHAPE of a region (module docstring)."""
+    contour = region.contour.reshape(-1, 1, 2)
+    hull = cv2.convexHull(contour)
+    hull_area = float(cv2.contourArea(hull))
+    hull_perimeter = float(cv2.arcLength(hull, True))
+    hull_circularity = 4 * math.pi * hull_area / hull_perimeter**2 if hull_perimeter > 0 else 0.0
+    (_, _), (rw, rh), _ = cv2.minAreaRect(hull)
+    rect_fill = hull_area / (rw * rh) if rw * rh > 0 else 0.0
+    ellipse_fill = 0.0
+    outline = _densify(hull.reshape(-1, 2))
+    if len(outline) >= 5:
+        (_, _), (ea, eb), _ = cv2.fitEllipse(outline)
+        ellipse_area = math.pi * ea * eb / 4.0
+        ellipse_fill = hull_area / ellipse_area if ellipse_area > 0 else 0.0
+    hull_vertices = len(cv2.approxPolyDP(hull, HULL_EPSILON * hull_perimeter, True))
+    return [hull_circularity, rect_fill, ellipse_fill, float(hull_vertices)]
+
+
 def region_features(
     image_rgb: np.ndarray, regions: list[Region], *, feature_set: str = "paper"
 ) -> np.ndarray:
@@ -206,6 +270,9 @@ def region_features(
     len(feature_names(feature_set))."""
     names = feature_names(feature_set)
     image_rgb = validate_image(image_rgb)
+    computed = PAPER_FEATURES if feature_set == "paper" else FEATURE_SETS["extended"]
+    if feature_set == "robust":
+        computed = computed + ROBUST_SHAPE
     rows = []
     for i, region in enumerate(regions):
         if not isinstance(region, Region):
@@ -213,11 +280,10 @@ def region_features(
         row = _paper_features(image_rgb, region)
         if feature_set != "paper":
             row += _extended_features(image_rgb, region)
+        if feature_set == "robust":
+            row += _robust_shape_features(region)
         rows.append(row)
-    out = np.array(rows, dtype=float).reshape(
-        len(regions), len(FEATURE_SETS["extended"] if feature_set != "paper" else names)
-    )
-    if feature_set == "compact":
-        columns = [FEATURE_SETS["extended"].index(name) for name in COMPACT_FEATURES]
-        out = out[:, columns]
+    out = np.array(rows, dtype=float).reshape(len(regions), len(computed))
+    if names != computed:
+        out = out[:, [computed.index(name) for name in names]]
     return out

@@ -17,28 +17,47 @@ Two methods return the same `Region` objects (box, closed contour, mask):
        frame itself: its chromaticity ``rgb / (r + g + b)`` (median, so white balance and gain
        changes do not matter) and its brightness as a quadratic surface over the image (the
        light sits at the lens, so the slab darkens outwards).
-    2. A pixel is body colour if its chromaticity is far from the slab's (threshold: the larger
-       of ``min_chroma_distance`` and ``noise_k`` robust standard deviations of the slab's
-       chroma distance). Chromaticity ignores brightness, so shading on rounded bodies does not
-       matter. Connected body-colour pixels (not highlights) form "cores".
-    3. Specular highlights: a pixel clearly brighter than the slab there (``highlight_margin``
-       above the fitted surface) and not strongly saturated. A highlight that touches two cores
-       of similar colour joins them into one body if the union is convex
-       (``merge_min_solidity``): a streak that cuts a disc joins its halves, while a bright
-       slab patch between two separate bodies does not (their union is concave). Highlight
-       pixels belong to a body only within ``highlight_reach_px`` of the convex hull of its
-       cores, so slab glints beside a body do not stretch its box; components that are mostly
+    2. Pixel classes (chromaticity ``rgb / (r + g + b + 1)``; threshold: the larger of
+       ``min_chroma_distance`` and ``noise_k`` robust standard deviations of the slab's chroma
+       distance). *Body colour*: far from the segment between the slab's chromaticity and
+       white. Slab under any amount of specular white stays on that segment (additive mixtures
+       have chromaticities on the segment between their parts'), a body's colour mixed with
+       white (the pale edges of a highlight) stays off it until nearly white, so a streak no
+       longer cuts a body into cores along its pale edges. *Highlight*: not body colour, not
+       strongly saturated, and brighter than the slab there (``highlight_margin`` above the
+       fitted surface) or whiter than it (on a bright slab a clipped highlight is not much
+       brighter). *Plain slab*: within a tighter chroma distance of the slab
+       (``min_slab_chroma_distance``) and not brighter. The rest are ambiguous: the pale
+       tones between a body's colour and white, the blend at a body's rim. Connected
+       body-colour pixels form "cores"; chromaticity ignores shading on rounded bodies.
+    3. A highlight that touches (within ``link_reach_px``) two cores of similar colour joins
+       them into one body if the union is convex: at most 1 - ``merge_min_solidity`` of its
+       convex hull is *plain slab* (ambiguous pixels inside the hull count as filled). A
+       streak that cuts a disc joins its halves, a bright slab patch between two separate
+       bodies does not. Cores of similar colour within ``merge_gap_px`` whose union is convex
+       merge too (a crack through one body). Bodies are convex, so inside the hull of a body's
+       parts whatever is not plain slab is body. Highlight pixels belong to a body within
+       ``highlight_reach_px`` of that hull; a highlight of that body alone that reaches
+       farther (a corner or a rim under the highlight) joins whole if it completes a convex
+       outline (at most ``highlight_max_slab_share`` of what the hull gains is plain slab), so
+       a bright patch beside a body still does not stretch its box. Components that are mostly
        highlight (a glint on the slab) are not bodies.
-    4. Over-segmentation: cores of similar colour within ``merge_gap_px`` coarse pixels of each
-       other whose union is convex are merged (a crack through one body).
+    4. Fragments: a region near a bigger one (``fragment_reach_px``) merges into it if that
+       completes a convex body (the same hull-gain test) and it is of similar colour or tiny
+       (``fragment_max_share`` of the bigger one's pixels: the pale tip of a white corner);
+       a tiny region that does not merge but lies mostly inside the bigger one's box is dropped.
     5. Refinement at full resolution: the band of +-1 coarse pixel around each coarse outline
        is re-classified at full resolution (one vectorised pass over all bodies' bands), holes
        are filled, and the box is the tight bounding box of the refined mask.
 
-    Limits (measured on the synthetic scenes of `dwellcam.analysis.synthetic`): with nominal
-    noise, texture and white balance every body is boxed; with strong slab texture, wide
-    streaks and strong white-balance shifts about 97 % are (a corner entirely under a streak
-    can be cut off; a thin pale fragment beside a streak can stay separate).
+    Measured (box accuracy per analysis/metrics.py): on Drake renders of the ``paper`` preset
+    at 1920x1080, 100 % in experiments 1-3 (40 + 40 demonstrations each for tuning, 40 with
+    other seeds for validation; the paper's method: 80 / 71 / 71 %); on the ``hard`` preset
+    (20 each, not tuned on) 100 / 99 / 98 %. Synthetic scenes (`dwellcam.analysis.synthetic`)
+    with strong slab texture (24 levels), noise (8) and +-30 % white-balance casts: 98.8 %.
+    Limits: two bodies of one colour touching each other merge if their union is convex (the
+    scenes keep bodies apart); a tiny body (< ``fragment_max_share`` of a neighbour) is taken
+    for the neighbour's fragment: merged if it touches it, dropped if inside its box.
 
 Images are (H, W, 3) uint8 RGB. Pixel coordinates: x (= u) to the right, y (= v) down; box
 ``(x, y, w, h)`` covers columns x .. x + w - 1 and rows y .. y + h - 1. `Region.box_center_px`
@@ -189,27 +208,45 @@ class ImprovedProposalConfig:
     """width of the coarse working image; the scale factor is round(W / work_width_px)."""
     min_chroma_distance: float = 0.06
     """floor of the body threshold; the slab-to-white distance is ~0.09, colours 0.2-0.45."""
+    min_slab_chroma_distance: float = 0.015
+    """floor of the (tighter) threshold under which a pixel counts as plain slab in the
+    convexity tests: the pale tones between a body's colour and white lie between the two."""
     noise_k: float = 6.0
     """body threshold in robust standard deviations of the slab's chroma distance."""
     highlight_margin: float = 18.0
     """uint8 levels a highlight must be above the fitted slab brightness."""
     highlight_max_saturation: float = 0.55
-    """HSV saturation (0..1) above which a bright pixel is body colour, not a highlight."""
+    """HSV saturation (0..1) above which a bright pixel is not a highlight."""
     highlight_reach_px: int = 4
     """coarse pixels: highlight pixels join a body up to this far outside the convex hull of
     its body-colour pixels (a streak over a corner), no further (bright slab next to it)."""
+    highlight_max_slab_share: float = 0.2
+    """a highlight that reaches beyond highlight_reach_px joins its body whole if at most this
+    share of what the body's convex hull gains is plain slab (it completes the outline)."""
+    fragment_reach_px: int = 8
+    """coarse pixels: regions whose boxes are this close are tested for being one body's
+    fragments (the plain-slab test below keeps two nearby bodies apart)."""
+    fragment_max_share: float = 0.1
+    """a region with at most this share of a nearby bigger region's pixels is a fragment of it:
+    merged if that completes a convex body (whatever its colour), else dropped if it lies
+    mostly inside the bigger region's box."""
     min_body_share: float = 0.3
     """components with fewer body (non-highlight) pixels than this share are dropped."""
+    link_reach_px: int = 3
+    """coarse pixels: a highlight links cores up to this far from it (between a body's colour
+    and white lie pale tones near the slab's chromaticity that are neither)."""
     merge_gap_px: int = 2
-    """coarse pixels: same-colour fragments closer than this are merged."""
+    """coarse pixels: same-colour cores closer than this are merged."""
     merge_max_chroma_distance: float = 0.08
-    """fragments merge only if their mean chromaticities are this close."""
+    """cores merge across such a gap only if their mean chromaticities are this close."""
     link_max_chroma_distance: float = 0.15
-    """the same for fragments a highlight joins: a thin fragment next to a streak is paler
-    (mixed with white and the slab at its rim); the solidity test guards these links."""
+    """the same for cores a highlight joins (and for fragments that are not tiny): a thin
+    fragment next to a streak is paler (mixed with white and the slab at its rim); the
+    convexity test guards these links."""
     merge_min_solidity: float = 0.9
-    """...and only if their union (with the highlight between them) is this convex (pixels /
-    convex hull pixels): one body cut by a streak is ~1, two touching discs ~0.88."""
+    """...and only if their union (with the highlight between them) is this convex (1 - the
+    share of its convex hull that is plain slab): one body cut by a streak ~1, two touching
+    discs ~0.88."""
     min_area_fraction: float = 0.0005
     max_area_fraction: float = 0.25
     refine: bool = True
@@ -217,13 +254,19 @@ class ImprovedProposalConfig:
 
     def validate(self) -> "ImprovedProposalConfig":
         _check_positive_int(self, "work_width_px")
-        for f in ("min_chroma_distance", "noise_k", "highlight_margin"):
+        for f in ("min_chroma_distance", "min_slab_chroma_distance", "noise_k", "highlight_margin"):
             _check_positive(self, f)
-        for f in ("highlight_max_saturation", "min_body_share", "merge_min_solidity"):
+        for f in (
+            "highlight_max_saturation",
+            "highlight_max_slab_share",
+            "fragment_max_share",
+            "min_body_share",
+            "merge_min_solidity",
+        ):
             v = getattr(self, f)
             if not (np.isfinite(v) and 0.0 <= v <= 1.0):
                 raise ValueError(f"ImprovedProposalConfig.{f} must be in [0, 1], got {v!r}")
-        for f in ("merge_gap_px", "highlight_reach_px"):
+        for f in ("merge_gap_px", "highlight_reach_px", "link_reach_px", "fragment_reach_px"):
             v = getattr(self, f)
             if not (isinstance(v, int) and v >= 0):
                 raise ValueError(f"ImprovedProposalConfig.{f} must be an integer >= 0, got {v!r}")
@@ -386,6 +429,7 @@ class _Background:
     chroma: np.ndarray  # (3,) slab chromaticity
     value_coeffs: np.ndarray  # (6,) quadratic surface of the slab's HSV value over (x/W, y/H)
     threshold: float  # chroma distance above which a pixel is body colour
+    slab_threshold: float  # chroma distance below which a pixel may be plain slab
 
 
 def _quad_basis(x: np.ndarray, y: np.ndarray) -> np.ndarray:
@@ -426,36 +470,76 @@ def _estimate_background(small: np.ndarray, cfg: ImprovedProposalConfig) -> _Bac
         coeffs = np.linalg.solve(A.T @ A + 1e-9 * np.eye(6), A.T @ value[slab])
     else:
         coeffs = np.array([float(np.median(value)), 0, 0, 0, 0, 0])
-    return _Background(chroma=bg_chroma, value_coeffs=coeffs, threshold=threshold)
+    slab_threshold = min(threshold, max(cfg.min_slab_chroma_distance, cfg.noise_k * sigma))
+    return _Background(
+        chroma=bg_chroma, value_coeffs=coeffs, threshold=threshold, slab_threshold=slab_threshold
+    )
 
 
 def _classify(
-    rgb: np.ndarray, bright_level: np.ndarray, bg: _Background, cfg: ImprovedProposalConfig
-) -> tuple[np.ndarray, np.ndarray]:
-    """(body, highlight) bool arrays for pixels rgb (..., 3); bright_level (...) is the slab's
-    fitted value there plus highlight_margin.
+    rgb: np.ndarray,
+    bright_level: np.ndarray,
+    bg: _Background,
+    cfg: ImprovedProposalConfig,
+    *,
+    with_slab: bool = False,
+) -> tuple[np.ndarray, ...]:
+    """(body, highlight) bool arrays for pixels rgb (..., 3), and slab if with_slab;
+    bright_level (...) is the slab's fitted value there plus highlight_margin.
 
-    body: chroma distance ``|rgb / T - c_slab| > threshold`` with ``T = r + g + b + 1``,
-    evaluated without divisions as ``sum_i (x_i - c_i T)^2 > threshold^2 T^2``.
-    highlight: ``max(rgb) > slab value(x, y) + highlight_margin`` and HSV saturation
-    ``(max - min) / max <= highlight_max_saturation``.
+    body: the chromaticity ``p = rgb / T`` (``T = r + g + b + 1``) is farther than the threshold
+    from the segment between the slab's chromaticity ``c`` and white ``w = (1, 1, 1) / 3``.
+    Additive mixtures of two colours have chromaticities on the segment between theirs, so slab
+    under any amount of specular white stays near that segment, while a body's colour mixed
+    with white (the pale rim of a highlight) stays off it until it is nearly white. Evaluated
+    without divisions: with ``e = rgb - c T``, ``d = w - c``, ``p = e . d`` and
+    ``q = clip(p, 0, T |d|^2)``, ``|e|^2 - q (2 p - q) / |d|^2 > threshold^2 T^2``.
+    highlight: not body, HSV saturation ``(max - min) / max <= highlight_max_saturation``, and
+    either brighter than the slab (``max(rgb) > slab value(x, y) + highlight_margin``) or whiter
+    (chromaticity farther than the threshold from the slab's, along the segment to white: a
+    highlight on a bright slab or body may be clipped at 255 and not much brighter).
+    slab: plain slab for certain: chromaticity within the (tighter) slab threshold of the slab's
+    and not brighter than the slab. The rest (neither body, highlight nor slab) are the pale
+    tones between a body's colour and white, or slab in shade: ambiguous on their own.
     """
     r, g, b = (rgb[..., i].astype(np.float32) for i in range(3))
     total = r + g + b
     total += 1.0
     c0, c1, c2 = (float(v) for v in bg.chroma)
+    d0, d1, d2 = (1.0 / 3.0 - c0, 1.0 / 3.0 - c1, 1.0 / 3.0 - c2)
+    dd = max(d0 * d0 + d1 * d1 + d2 * d2, 1e-12)
+    # e = rgb - c T; |e|^2 (slab_dist2) and p = e . d = rgb . d - (c . d) T.
     e = r - c0 * total
-    d2 = e * e
+    slab_dist2 = e * e
     e = g - c1 * total
-    d2 += e * e
+    slab_dist2 += e * e
     e = b - c2 * total
-    d2 += e * e
+    slab_dist2 += e * e
+    p = r * d0
+    p += g * d1
+    p += b * d2
+    p -= (c0 * d0 + c1 * d1 + c2 * d2) * total
+    # The nearest point of the segment is at q / |d|^2 along d, q = clip(p, 0, T |d|^2):
+    # |e - (q / dd) d|^2 = |e|^2 - q (2 p - q) / dd.
+    q = np.clip(p, 0.0, total * dd)
+    p *= 2.0
+    p -= q
+    p *= q
+    p *= 1.0 / dd
+    dist2 = slab_dist2 - p
     total *= bg.threshold
-    body = d2 > total * total
+    body = dist2 > total * total
     vmax = np.maximum(np.maximum(r, g), b)
     vmin = np.minimum(np.minimum(r, g), b)
-    highlight = (vmax > bright_level) & (vmax - vmin <= cfg.highlight_max_saturation * (vmax + 1.0))
-    return body, highlight
+    whiter = slab_dist2 > total * total  # off the slab's colour, towards white
+    highlight = (vmax > bright_level) | whiter
+    highlight &= vmax - vmin <= cfg.highlight_max_saturation * (vmax + 1.0)
+    highlight &= ~body
+    if not with_slab:
+        return body, highlight
+    total *= bg.slab_threshold / bg.threshold
+    slab = (slab_dist2 <= total * total) & (vmax <= bright_level) & ~body
+    return body, highlight, slab
 
 
 def _improved(image_rgb: np.ndarray, cfg: ImprovedProposalConfig) -> list[Region]:
@@ -472,9 +556,10 @@ def _improved(image_rgb: np.ndarray, cfg: ImprovedProposalConfig) -> list[Region
     bg = _estimate_background(small, cfg)
     bright_level = _value_grid(bg.value_coeffs, h, w)
     bright_level += cfg.highlight_margin
-    body, highlight = _classify(small, bright_level, bg, cfg)
-    core = cv2.morphologyEx((body & ~highlight).view(np.uint8), cv2.MORPH_OPEN, np.ones((3, 3)))
-    groups = _group_cores(small, core, highlight.view(np.uint8), cfg)
+    body, highlight, slab = _classify(small, bright_level, bg, cfg, with_slab=True)
+    core = cv2.morphologyEx(body.view(np.uint8), cv2.MORPH_OPEN, np.ones((3, 3)))
+    groups = _group_cores(small, core, highlight.view(np.uint8), slab, cfg)
+    groups = _absorb_fragments(small, groups, slab, cfg)
     windows, allowed = [], []
     for g in groups:
         windows.append(_upsample_window(g.mask, g.origin, f, (H, W)))
@@ -490,6 +575,15 @@ class _Group:
     origin: tuple[int, int]  # (x, y) of the window in coarse pixels
     mask: np.ndarray  # uint8 coarse mask of the body in the window
     hull: np.ndarray  # uint8 coarse mask where highlight pixels may join (hull, 1 px wider)
+
+
+def _label_in(labels: np.ndarray, values: list[int]) -> np.ndarray:
+    """labels == any of values (np.isin without its overhead for one or two values)."""
+    if len(values) == 1:
+        return labels == values[0]
+    if len(values) == 2:
+        return (labels == values[0]) | (labels == values[1])
+    return np.isin(labels, values)
 
 
 def _hull_polygon(mask: np.ndarray) -> np.ndarray | None:
@@ -510,6 +604,29 @@ def _solidity(mask: np.ndarray) -> float:
     return int(np.count_nonzero(mask)) / hull_px
 
 
+def _convexity(mask: np.ndarray, slab: np.ndarray) -> float:
+    """1 - the share of the mask's convex hull that is plain slab (outside the mask): the
+    solidity of the mask, with the ambiguous pale pixels inside the hull counted as filled."""
+    hull = _hull_mask(mask, grow=0)
+    n_hull = int(np.count_nonzero(hull))
+    if n_hull == 0:
+        return 0.0
+    empty = int(np.count_nonzero(slab & (hull > 0) & (mask == 0)))
+    return 1.0 - empty / n_hull
+
+
+def _growth_slab_share(mask: np.ndarray, extra: np.ndarray, slab: np.ndarray) -> float:
+    """Share of plain slab in what the convex hull gains when `extra` joins `mask`."""
+    before = _hull_mask(mask.view(np.uint8), grow=0) > 0
+    union = mask | extra
+    after = _hull_mask(union.view(np.uint8), grow=0) > 0
+    gained = after & ~before
+    n_gained = int(np.count_nonzero(gained))
+    if n_gained == 0:
+        return 0.0
+    return int(np.count_nonzero(gained & slab & ~union)) / n_gained
+
+
 def _hull_mask(mask: np.ndarray, grow: int = 1) -> np.ndarray:
     """uint8 filled convex hull of a mask, grown by `grow` pixels."""
     out = np.zeros_like(mask)
@@ -521,7 +638,9 @@ def _hull_mask(mask: np.ndarray, grow: int = 1) -> np.ndarray:
     return out
 
 
-def _group_cores(small: np.ndarray, core: np.ndarray, hl: np.ndarray, cfg) -> list[_Group]:
+def _group_cores(
+    small: np.ndarray, core: np.ndarray, hl: np.ndarray, slab: np.ndarray, cfg
+) -> list[_Group]:
     """Bodies at the coarse scale: body-colour components ("cores") joined by highlights.
 
     Two cores of similar mean chromaticity become one body if a highlight component touches
@@ -542,10 +661,22 @@ def _group_cores(small: np.ndarray, core: np.ndarray, hl: np.ndarray, cfg) -> li
     _, hl_lab, hl_stats, _ = cv2.connectedComponentsWithStatsWithAlgorithm(
         hl, 8, cv2.CV_32S, cv2.CCL_GRANA
     )
-    # Which highlight components touch which cores (within 2 px): max-filtered core labels.
-    near = cv2.dilate(core_lab.astype(np.float32), np.ones((5, 5), np.uint8))
-    sel = (hl_lab > 0) & (near > 0)
-    codes = np.unique(hl_lab[sel].astype(np.int64) * n_core + near[sel].astype(np.int64))
+    # Which highlight components touch which cores (within link_reach_px): the largest and the
+    # smallest core label within reach of each highlight pixel (max filters of the labels and
+    # of their complement), so a thin highlight between two cores sees both.
+    reach = np.ones((2 * cfg.link_reach_px + 1,) * 2, np.uint8)
+    labels_f = core_lab.astype(np.float32)
+    near_max = cv2.dilate(labels_f, reach)
+    flipped = np.zeros_like(labels_f)
+    cv2.subtract(np.full_like(labels_f, n_core), labels_f, dst=flipped, mask=core)
+    near_min = cv2.dilate(flipped, reach)
+    at = np.flatnonzero(hl)  # highlight pixels
+    hl_at = hl_lab.reshape(-1)[at].astype(np.int64)
+    codes = []
+    for near in (near_max.reshape(-1)[at], n_core - near_min.reshape(-1)[at]):
+        sel = (near > 0) & (near < n_core)
+        codes.append(hl_at[sel] * n_core + near[sel].astype(np.int64))
+    codes = np.unique(np.concatenate(codes))
     touching: dict[int, list[int]] = {}
     for code in codes.tolist():
         touching.setdefault(code // n_core, []).append(code % n_core)
@@ -583,7 +714,7 @@ def _group_cores(small: np.ndarray, core: np.ndarray, hl: np.ndarray, cfg) -> li
         if k is not None:  # the highlight's part between the cores (not slab glints beyond)
             m |= (hl_lab[y : y + bh, x : x + bw] == k) & (_hull_mask(m.view(np.uint8)) > 0)
         m = cv2.morphologyEx(m.view(np.uint8), cv2.MORPH_CLOSE, close_kernel)
-        return _solidity(m) >= cfg.merge_min_solidity
+        return _convexity(m, slab[y : y + bh, x : x + bw]) >= cfg.merge_min_solidity
 
     def similar(i: int, j: int, limit: float) -> bool:
         return float(np.linalg.norm(chroma[i] - chroma[j])) <= limit
@@ -642,20 +773,34 @@ def _group_cores(small: np.ndarray, core: np.ndarray, hl: np.ndarray, cfg) -> li
         x, y, bw, bh = union_box([box[c] for c in cores] + [hl_bbox(k) for k in hls])
         win_core = core_lab[y : y + bh, x : x + bw]
         win_hl = hl_lab[y : y + bh, x : x + bw]
-        base = np.isin(win_core, cores)
+        base = _label_in(win_core, cores)
         n_core_px = int(np.count_nonzero(base))
         link = sorted(linking.get(root, ()))
         if link:
-            base |= np.isin(win_hl, link) & (_hull_mask(base.view(np.uint8)) > 0)
+            base |= _label_in(win_hl, link) & (_hull_mask(base.view(np.uint8)) > 0)
         if len(cores) > 1:
             pad = gap + 1  # close without the window edge getting in the way
             padded = cv2.copyMakeBorder(base.view(np.uint8), pad, pad, pad, pad, 0, value=0)
             closed = cv2.morphologyEx(padded, cv2.MORPH_CLOSE, close_kernel)
             base = closed[pad:-pad, pad:-pad] > 0
+        win_slab = slab[y : y + bh, x : x + bw]
+        # A body is convex: inside the hull of its parts, whatever is not plain slab is body
+        # (the pale tones between its colour and a highlight's white).
+        base |= (_hull_mask(base.view(np.uint8), grow=0) > 0) & ~win_slab
         hull = _hull_mask(base.view(np.uint8), grow=1 + cfg.highlight_reach_px)
         mask = base.copy()
         if hls:
-            mask |= np.isin(win_hl, hls) & (hull > 0)
+            mask |= _label_in(win_hl, hls) & (hull > 0)
+            # A highlight of this body alone that reaches beyond the hull (a corner or a
+            # rim under the highlight) joins whole if it completes a convex outline: the
+            # hull grows by little plain slab. A bright patch beside the body does not.
+            beyond = set(np.unique(win_hl[hull == 0]).tolist()) & set(hls)
+            for k in sorted(beyond):
+                if any(find(c) != root for c in touching_cores.get(k, ())):
+                    continue
+                comp = win_hl == k
+                if _growth_slab_share(mask, comp, win_slab) <= cfg.highlight_max_slab_share:
+                    mask |= comp
         if n_core_px < cfg.min_body_share * np.count_nonzero(mask):
             continue  # mostly highlight: a glint, not a body
         # Crop to the mask (the highlight boxes may reach beyond the hull).
@@ -669,6 +814,67 @@ def _group_cores(small: np.ndarray, core: np.ndarray, hl: np.ndarray, cfg) -> li
             )
         )
     return groups
+
+
+def _absorb_fragments(
+    small: np.ndarray, groups: list[_Group], slab: np.ndarray, cfg: ImprovedProposalConfig
+) -> list[_Group]:
+    """Merges fragments into the body they belong to, or drops them.
+
+    A group is a fragment of a bigger one nearby (boxes within fragment_reach_px) if joining it
+    completes a convex body: what the bigger group's hull gains takes in at most
+    highlight_max_slab_share of plain slab (a corner cut off by a highlight's pale rim, the far
+    side of a streak). It must be of similar colour (link_max_chroma_distance) unless it is
+    tiny (at most fragment_max_share of the bigger group's pixels; such pieces are whitish or
+    pale). A tiny group that does not join but lies mostly (half its pixels) inside the bigger
+    group's box is dropped (containment); anything else stays a region of its own.
+    """
+    n = len(groups)
+    if n < 2:
+        return groups
+    area = [int(np.count_nonzero(g.mask)) for g in groups]
+    chroma = []
+    for g in groups:
+        (x, y), (gh, gw) = g.origin, g.mask.shape
+        mean = np.array(cv2.mean(small[y : y + gh, x : x + gw], mask=g.mask)[:3])
+        chroma.append(mean / (mean.sum() + 1.0))
+    alive = [True] * n
+    reach = cfg.fragment_reach_px
+
+    def box(i: int) -> tuple[int, int, int, int]:
+        (x, y), (gh, gw) = groups[i].origin, groups[i].mask.shape
+        return x, y, x + gw, y + gh
+
+    for a in sorted(range(n), key=lambda i: area[i]):
+        ax0, ay0, ax1, ay1 = box(a)
+        for b in sorted(range(n), key=lambda i: -area[i]):
+            if b == a or not alive[b] or area[b] <= area[a]:
+                continue
+            bx0, by0, bx1, by1 = box(b)
+            if ax0 > bx1 + reach or bx0 > ax1 + reach or ay0 > by1 + reach or by0 > ay1 + reach:
+                continue
+            tiny = area[a] <= cfg.fragment_max_share * area[b]
+            if not tiny and np.linalg.norm(chroma[a] - chroma[b]) > cfg.link_max_chroma_distance:
+                continue
+            x0, y0, x1, y1 = min(ax0, bx0), min(ay0, by0), max(ax1, bx1), max(ay1, by1)
+            ma = np.zeros((y1 - y0, x1 - x0), bool)
+            mb = np.zeros_like(ma)
+            ma[ay0 - y0 : ay1 - y0, ax0 - x0 : ax1 - x0] = groups[a].mask > 0
+            mb[by0 - y0 : by1 - y0, bx0 - x0 : bx1 - x0] = groups[b].mask > 0
+            win_slab = slab[y0:y1, x0:x1]
+            if _growth_slab_share(mb, ma, win_slab) <= cfg.highlight_max_slab_share:
+                union = ma | mb
+                union |= (_hull_mask(union.view(np.uint8), grow=0) > 0) & ~win_slab
+                hull = _hull_mask(union.view(np.uint8), grow=1 + cfg.highlight_reach_px)
+                groups[b] = _Group(origin=(x0, y0), mask=union.view(np.uint8), hull=hull)
+                area[b] = int(np.count_nonzero(union))
+                alive[a] = False
+                break
+            inside = np.count_nonzero(ma[by0 - y0 : by1 - y0, bx0 - x0 : bx1 - x0])
+            if tiny and inside >= 0.5 * area[a]:
+                alive[a] = False
+                break
+    return [g for g, keep in zip(groups, alive, strict=True) if keep]
 
 
 def _upsample_window(

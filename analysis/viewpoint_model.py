@@ -48,7 +48,7 @@ class Pipeline:
     centroid: str = "mask"
     """"box" (the paper's box centroid) or "mask" (the region's pixel centroid)."""
     features: str = "extended"
-    """A feature set of analysis/features.py: "paper" or "extended"."""
+    """A feature set of analysis/features.py: "paper", "extended", "compact" or "robust"."""
     scoring: ScoringConfig = dataclasses.field(default_factory=ScoringConfig)
     ranker: RankerConfig = dataclasses.field(default_factory=RankerConfig)
     grouped_holdout: bool = True
@@ -93,8 +93,9 @@ def paper_pipeline() -> Pipeline:
 
 
 def improved_pipeline() -> Pipeline:
-    """Ours: highlight-robust proposals, mask centroids, extended features, grouped hold-out."""
-    return Pipeline().validate()
+    """Ours: highlight-robust proposals, mask centroids, the "robust" features (convex-hull
+    shape and colour, 12 of them), grouped hold-out."""
+    return Pipeline(features="robust").validate()
 
 
 PIPELINES = {"paper": paper_pipeline, "improved": improved_pipeline}

@@ -3,6 +3,7 @@
 Frames are synthetic 1920x1080 scenes (`dwellcam.analysis.synthetic`): 2-8 non-overlapping
 discs and rectangles in blue, yellow, orange, red and green, about 40 % of them with a specular
 streak or spot, bodies allowed to touch the border, random gain / white balance, noise and blur.
+`run(dataset=FOLDER)` uses a recorded dataset's first images instead (Drake renders).
 Timing runs OpenCV on one thread (the goal is per core); ``*_median_ms`` is the median over
 ``repeats`` passes over all frames, ``*_slowest_frame_median_ms`` the median time of the
 slowest frame (the one with 8 bodies). Absolute times depend on what else the machine runs;
@@ -36,8 +37,26 @@ def make_frames(n_frames: int = 6, *, seed: int = 2024, width_px=1920, height_px
     return frames
 
 
-def run(*, repeats: int = 20, n_frames: int = 6, seed: int = 2024) -> dict:
-    frames = make_frames(n_frames, seed=seed)
+def dataset_frames(folder, n_frames: int | None = None):
+    """[(image, body_masks)] of the first left images of a recorded dataset (Drake renders with
+    ground-truth masks), e.g. one written by ``dwellcam record``."""
+    from dwellcam.analysis.dataset import open_dataset
+
+    frames = []
+    for demo in open_dataset(folder):
+        if n_frames is not None and len(frames) >= n_frames:
+            break
+        masks = [b.mask for b in demo.bodies if b.mask is not None]
+        frames.append((demo.left, masks))
+    return frames
+
+
+def run(*, repeats: int = 20, n_frames: int = 6, seed: int = 2024, dataset=None) -> dict:
+    """Figures on synthetic frames, or on the first n_frames images of a recorded dataset
+    folder (`dataset_frames`) if one is given."""
+    frames = (
+        make_frames(n_frames, seed=seed) if dataset is None else dataset_frames(dataset, n_frames)
+    )
     threads = cv2.getNumThreads()
     cv2.setNumThreads(1)
     try:
@@ -55,8 +74,8 @@ def run(*, repeats: int = 20, n_frames: int = 6, seed: int = 2024) -> dict:
     out = {
         "frames": len(frames),
         "bodies": int(sum(len(m) for _, m in frames)),
-        "width_px": 1920,
-        "height_px": 1080,
+        "width_px": int(frames[0][0].shape[1]),
+        "height_px": int(frames[0][0].shape[0]),
         "repeats": repeats,
         "opencv_threads": 1,
     }

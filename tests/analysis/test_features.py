@@ -141,3 +141,71 @@ def test_bad_inputs():
         region_features(image.astype(float), [region_of(mask)])
     with pytest.raises(TypeError, match=r"regions\[0\]"):
         region_features(image, [(0, 0, 5, 5)])
+
+
+# ----------------------------------------------------------------------------- robust set
+
+
+def jagged(mask, *, seed=0, bites=40, bite_px=5):
+    """The mask with small bites out of its outline (highlight and refinement noise)."""
+    out = mask.astype(np.uint8).copy()
+    contours, _ = cv2.findContours(out, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+    outline = contours[0].reshape(-1, 2)
+    rng = np.random.default_rng(seed)
+    for i in rng.choice(len(outline), bites, replace=False):
+        cv2.circle(out, tuple(int(v) for v in outline[i]), bite_px, 0, -1)
+    return out > 0
+
+
+def test_robust_set_names():
+    names = feature_names("robust")
+    assert len(set(names)) == len(names)
+    for name in ("circularity", "solidity", "extent", "n_vertices"):  # outline-sensitive
+        assert name not in names
+    assert {"hull_circularity", "rect_fill", "ellipse_fill", "hull_vertices"} <= set(names)
+    image, mask = scene(disc)
+    assert region_features(image, [region_of(mask)] * 2, feature_set="robust").shape == (
+        2,
+        len(names),
+    )
+
+
+def test_robust_shape_features_of_a_disc_and_a_rectangle():
+    d = features(*scene(disc), "robust")
+    assert d["hull_circularity"] == pytest.approx(1.0, abs=0.02)
+    assert d["rect_fill"] == pytest.approx(math.pi / 4, abs=0.02)
+    assert d["ellipse_fill"] == pytest.approx(1.0, abs=0.02)
+    assert d["hull_vertices"] >= 7
+    r = features(*scene(rectangle), "robust")
+    w, h = 159, 99  # the contour runs through the outer pixel centres
+    assert r["hull_circularity"] == pytest.approx(math.pi * w * h / (w + h) ** 2, abs=0.01)
+    assert r["rect_fill"] == pytest.approx(1.0, abs=0.01)
+    assert r["ellipse_fill"] < 0.95
+    assert r["hull_vertices"] == 4
+
+
+def test_robust_shape_features_ignore_a_jagged_outline_and_a_side_wall():
+    # exp3_s000034: highlights and the dark side wall of an off-axis disc make its outline
+    # jagged; the outline's circularity drops to that of a rectangle, the robust ones do not.
+    image, mask = scene(disc)
+    rough = jagged(mask)
+    wall = np.zeros_like(mask, np.uint8)
+    cv2.circle(wall, (209, 150), 80, 1, -1)  # the side wall seen beyond the top face
+    walled = jagged(mask | (wall > 0), seed=1)
+    clean = features(image, mask, "robust")
+    rect = features(*scene(rectangle), "robust")
+    for m in (rough, walled):
+        assert features(image, m)["circularity"] < 0.85  # the outline-based one fails
+        f = features(image, m, "robust")
+        assert f["hull_circularity"] > 0.97 > rect["hull_circularity"] + 0.15
+        assert f["ellipse_fill"] == pytest.approx(clean["ellipse_fill"], abs=0.03)
+        assert f["rect_fill"] == pytest.approx(clean["rect_fill"], abs=0.03)
+        assert f["hull_vertices"] >= 7
+
+
+def test_robust_colour_features_are_the_extended_ones():
+    image, mask = scene(disc, colour=(215, 190, 35))
+    image[140:160, :] = 255
+    ext, rob = features(image, mask), features(image, mask, "robust")
+    for name in ("area_px", "elongation", "hue_cos", "hue_sin", "mean_saturation", "red_share"):
+        assert rob[name] == ext[name]

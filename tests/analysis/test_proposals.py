@@ -2,6 +2,7 @@ import cv2
 import numpy as np
 import pytest
 
+from dwellcam.analysis.metrics import correctly_boxed
 from dwellcam.analysis.proposals import (
     HsvRange,
     ImprovedProposalConfig,
@@ -187,6 +188,154 @@ def test_bright_slab_neither_bridges_two_bodies_nor_stretches_a_box():
     # about two coarse pixels of hull growth and refinement band of the 40 px bright patch.
     x, y, w, h = boxes[2]
     assert (x, y, h) == (700, 200, 101) and 101 <= w <= 101 + 8 + 8
+
+
+# ----------------------------------------------------------------------------- render failure modes
+# Each reproduces, drawn with OpenCV, a failure of the earlier improved method on the Drake
+# renders (/tmp/cal, the `paper` realism preset), named after the demonstration it came from.
+
+YELLOW = (215, 190, 35)
+
+
+def correctly_boxed_share(regions, mask):
+    """(correctly boxed per analysis/metrics.py, share of the mask in the best box)."""
+    boxes = [r.box for r in regions]
+    share = max((share_inside(mask, b) for b in boxes), default=0.0)
+    return bool(correctly_boxed(boxes, [mask])[0]), share
+
+
+def glared_disc(alpha_fn, *, colour=YELLOW, centre=(450, 270), radius=80, slab=(200, 150, 140)):
+    """A disc whose colour is mixed with white by alpha_fn(dx, dy) (clipped to 0..1), blurred."""
+    image = slab_image().astype(np.float32) + (np.array(slab, np.float32) - (200, 150, 140))
+    mask = np.zeros((H, W), np.uint8)
+    cv2.circle(mask, centre, radius, 1, -1)
+    yy, xx = np.mgrid[0:H, 0:W].astype(np.float32)
+    alpha = np.clip(alpha_fn(xx - centre[0], yy - centre[1]), 0, 1)[..., None]
+    body = np.array(colour, np.float32) * (1 - alpha) + 255 * alpha
+    image = np.where(mask[..., None] > 0, body, image)
+    image = cv2.GaussianBlur(image, (0, 0), 1.0)
+    return np.clip(image, 0, 255).astype(np.uint8), mask > 0
+
+
+def test_a_streak_and_a_second_glint_do_not_split_a_disc():
+    # exp1_s000031: a yellow disc with a streak and a glint near its rim came out as a box for
+    # most of the disc plus a box for the part beyond the streak, overlapping it. The streak's
+    # pale edges (colour mixed with white) are body colour, and the glint's notch does not make
+    # the two sides look concave (it is not plain slab).
+    def streak_and_spot(dx, dy):
+        d = np.abs(dx * np.cos(0.5) - dy * np.sin(0.5) - 20)
+        return 1.6 * np.exp(-0.5 * (d / 6) ** 2) + 1.6 * np.exp(
+            -0.5 * (np.hypot(dx + 50, dy + 30) / 15) ** 2
+        )
+
+    image, mask = glared_disc(streak_and_spot)
+    regions = propose_regions(image)
+    assert len(regions) == 1
+    assert correctly_boxed_share(regions, mask) == (True, pytest.approx(1.0, abs=0.005))
+    full = regions[0].full_mask(mask.shape)
+    assert (full & mask).sum() / (full | mask).sum() >= 0.97
+
+
+def test_a_streak_on_a_bright_slab_does_not_split_a_disc():
+    # exp2_s000034: on a bright slab (value ~ 245) a white streak is not much brighter than the
+    # slab; it is a highlight because it is whiter than the slab.
+    def streak(dx, dy):
+        return 1.6 * np.exp(-0.5 * ((dx * np.cos(0.4) - dy * np.sin(0.4)) / 10) ** 2)
+
+    image, mask = glared_disc(streak, colour=(45, 80, 200), slab=(245, 190, 175))
+    regions = propose_regions(image)
+    assert len(regions) == 1
+    assert correctly_boxed_share(regions, mask)[0]
+
+
+def test_a_corner_under_a_wide_streak_stays_in_the_box():
+    # exp3_s000005 / exp2_s000025: a highlight that covers a body's end up to its outline used
+    # to join only within highlight_reach_px of the coloured part: the end was cut off. It
+    # joins whole when it completes the body's convex outline.
+    body = SyntheticBody(
+        "rectangle",
+        "yellow",
+        (0.0, 0.0),
+        (4.0, 6.0),
+        angle_deg=30,
+        highlight="streak",
+        highlight_angle_deg=30,
+        highlight_width_mm=0.9,
+        highlight_offset_mm=(1.2, -2.2),
+    )
+    image, (mask,) = render(SyntheticScene(bodies=(body,), width_px=W, height_px=H, seed=1))
+    regions = propose_regions(image)
+    assert len(regions) == 1
+    ok, share = correctly_boxed_share(regions, mask)
+    assert ok and share >= 0.99
+
+
+def white_corner_rectangle(*, tip_colour=(236, 222, 150), white_px=60, tip_px=30):
+    """A yellow rectangle whose top corner is white (a highlight up to the outline) except for a
+    pale tip (colour half mixed with white) beyond it."""
+    image = slab_image().astype(np.float32)
+    corners = cv2.boxPoints(((450, 270), (220, 150), 25.0))
+    mask = np.zeros((H, W), np.uint8)
+    cv2.fillPoly(mask, [np.round(corners).astype(np.int32)], 1)
+    inside = mask > 0
+    image[inside] = YELLOW
+    tip = corners[np.argmin(corners[:, 1])]
+    u = (tip - (450, 270)) / np.linalg.norm(tip - (450, 270))
+    yy, xx = np.mgrid[0:H, 0:W]
+    along = (xx - tip[0]) * u[0] + (yy - tip[1]) * u[1]  # <= 0 inside, 0 at the tip
+    image[inside & (along > -white_px)] = (255, 255, 252)
+    image[inside & (along > -tip_px)] = tip_colour
+    image = cv2.GaussianBlur(image, (0, 0), 1.0)
+    return np.clip(image, 0, 255).astype(np.uint8), inside
+
+
+def test_a_tiny_fragment_beyond_a_white_corner_joins_the_body():
+    # exp3_s000003: a yellow rectangle's corner under a highlight, with a pale tip beyond the
+    # white, gave a tiny region of its own (its shape features then outscored the real
+    # circle) and a box that missed the corner. The tip is too pale to link to the yellow
+    # (chromaticity difference > link_max_chroma_distance) but it is a tiny share of the body
+    # and joining it completes the body's convex outline: it is merged.
+    image, mask = white_corner_rectangle()
+    regions = propose_regions(image)
+    assert len(regions) == 1
+    ok, share = correctly_boxed_share(regions, mask)
+    assert ok and share == pytest.approx(1.0, abs=0.002)
+
+
+@pytest.mark.parametrize("band", [(20, 20), (30, 14), (50, 10)])
+def test_parts_of_a_body_between_pale_tones_merge(band):
+    # A disc crossed by a band of tones that are neither body colour nor highlight nor plain
+    # slab (the pale rim of a highlight on a bright body): the part beyond it, of the same
+    # colour, is merged whatever its size (the fragment's box lies beside / inside the body's).
+    offset, width = band
+    image = slab_image().astype(np.float32)
+    mask = np.zeros((H, W), np.uint8)
+    cv2.circle(mask, (450, 270), 80, 1, -1)
+    image[mask > 0] = YELLOW
+    pale = np.zeros((H, W), bool)
+    pale[:, 450 + offset : 450 + offset + width] = True
+    image[(mask > 0) & pale] = (212, 185, 140)
+    image = np.clip(cv2.GaussianBlur(image, (0, 0), 1.0), 0, 255).astype(np.uint8)
+    regions = propose_regions(image)
+    assert len(regions) == 1
+    assert correctly_boxed_share(regions, mask > 0) == (True, pytest.approx(1.0, abs=0.002))
+
+
+def test_a_tiny_region_inside_another_box_is_pruned_but_a_near_body_is_not():
+    # Containment: a speck of the same colour inside a big rotated rectangle's box, with plain
+    # slab between them, is not a body of its own (it is < fragment_max_share of the body):
+    # dropped. A second body of ordinary size as close is kept.
+    image = slab_image().astype(np.float32)
+    corners = cv2.boxPoints(((400, 270), (300, 100), 35.0))
+    cv2.fillPoly(image, [np.round(corners).astype(np.int32)], YELLOW)
+    cv2.rectangle(image, (290, 320), (309, 339), YELLOW, -1)  # 20 x 20 px inside the box
+    cv2.circle(image, (700, 270), 55, YELLOW, -1)  # a body 0.9 mm beyond the box
+    regions = propose_regions(np.clip(image, 0, 255).astype(np.uint8))
+    assert len(regions) == 2
+    rectangle_box = cv2.boundingRect(np.round(corners).astype(np.int32))
+    boxes = sorted(r.box for r in regions)
+    assert box_iou(boxes[0], rectangle_box) >= 0.95
+    assert box_iou(boxes[1], (645, 215, 111, 111)) >= 0.9
 
 
 # ----------------------------------------------------------------------------- Region
