@@ -121,6 +121,10 @@ FEATURE_SETS = {
     "robust": ROBUST_FEATURES,
 }
 
+COLOUR_SAMPLING_THRESHOLD_PX = 20_000
+"""Regions with more mask pixels take their colour statistics (extended, compact, robust
+sets) from every second pixel row and column."""
+
 APPROX_EPSILON = 0.005
 """approxPolyDP epsilon as a share of the contour's perimeter (module docstring)."""
 HULL_EPSILON = 0.02
@@ -199,32 +203,37 @@ def _extended_features(image_rgb: np.ndarray, region: Region) -> list[float]:
     n_vertices = float(len(approx_polygon(region.contour)))
     hu = cv2.HuMoments(cv2.moments(region.mask.astype(np.uint8), binaryImage=True)).reshape(-1)
     hu = [-math.copysign(1.0, v) * math.log10(abs(v)) if v != 0 else 0.0 for v in hu]
-    # Colour over the mask (the part of the box inside the image).
+    # Colour over the mask (the part of the box inside the image); in a large region every
+    # second row and column (shares and means of 10^4+ pixels do not notice).
     crop = image_rgb[y : y + h, x : x + w]
     mask = region.mask[: crop.shape[0], : crop.shape[1]]
+    if n_mask > COLOUR_SAMPLING_THRESHOLD_PX:
+        crop, mask = crop[::2, ::2], mask[::2, ::2]
     pixels = crop[mask]
     if pixels.shape[0] == 0:
         colour = [0.0] * (4 + 4 + 12)
     else:
+        # OpenCV's 8-bit HSV: hue 0..179 (2 deg steps), saturation and value 0..255. The
+        # statistics are taken from integer histograms (exactly the per-pixel formulas: the
+        # trigonometry runs on 180 hue bins instead of every pixel).
         hsv = cv2.cvtColor(pixels.reshape(-1, 1, 3), cv2.COLOR_RGB2HSV).reshape(-1, 3)
-        hue = hsv[:, 0].astype(float) * 2.0  # degrees
-        sat = hsv[:, 1] / 255.0
-        val = hsv[:, 2] / 255.0
-        weight = sat.sum()
-        rad = np.radians(hue)
-        hue_cos = float((sat * np.cos(rad)).sum() / weight) if weight > 0 else 0.0
-        hue_sin = float((sat * np.sin(rad)).sum() / weight) if weight > 0 else 0.0
+        hue_bin, sat, val = hsv[:, 0], hsv[:, 1], hsv[:, 2]
         n = float(len(pixels))
+        weight_by_hue = np.bincount(hue_bin, weights=sat, minlength=180)[:180] / 255.0
+        weight = weight_by_hue.sum()
+        hue_rad = np.radians(2.0 * np.arange(180))
+        hue_cos = float(weight_by_hue @ np.cos(hue_rad) / weight) if weight > 0 else 0.0
+        hue_sin = float(weight_by_hue @ np.sin(hue_rad) / weight) if weight > 0 else 0.0
         red, green, blue = dominant_channel_counts(pixels)
-        highlight = float(np.count_nonzero((sat < 0.25) & (val > 0.85))) / n
-        chromatic = sat >= 0.25
-        bins = np.minimum((hue[chromatic] // 30).astype(int), 11)
-        hist = np.bincount(bins, minlength=12)[:12] / n
+        # sat / 255 < 0.25 <=> sat <= 63; val / 255 > 0.85 <=> val >= 217
+        highlight = float(np.count_nonzero((sat <= 63) & (val >= 217))) / n
+        chromatic_by_hue = np.bincount(hue_bin[sat >= 64], minlength=180)[:180]
+        hist = chromatic_by_hue.reshape(12, 15).sum(axis=1) / n  # 30 deg bins
         colour = [
             hue_cos,
             hue_sin,
-            float(sat.mean()),
-            float(val.mean()),
+            float(sat.mean()) / 255.0,
+            float(val.mean()) / 255.0,
             red / n,
             green / n,
             blue / n,

@@ -124,7 +124,13 @@ def test_highlight_share():
     image[140:160, :] = 255  # a white streak across the disc
     f = features(image, mask)
     expected = mask[140:160].sum() / mask.sum()
-    assert f["highlight_share"] == pytest.approx(expected, rel=1e-9)
+    # Large regions take colour statistics from every second row and column: a 2 % budget.
+    assert f["highlight_share"] == pytest.approx(expected, rel=0.02)
+    small, small_mask = image[::4, ::4].copy(), mask[::4, ::4].copy()  # below the threshold
+    f = features(small, small_mask)
+    assert f["highlight_share"] == pytest.approx(
+        small_mask[35:40].sum() / small_mask.sum(), rel=1e-9
+    )
 
 
 def test_polygon_angles():
