@@ -263,3 +263,79 @@ def run_experiment(
         curve=curve,
         model=model,
     )
+
+
+@dataclasses.dataclass
+class ProtocolResult:
+    """The protocol repeated over random splits (the paper reports one split, whose small
+    test set - 25 candidates are 3 to 10 demonstrations - makes its figures coarse)."""
+
+    pipeline: str
+    splits: list[ExperimentResult]
+    box_accuracy_all: float
+    """Box accuracy over every recorded demonstration (proposals need no training)."""
+    model: ViewpointModel
+    """Fitted on every labelled demonstration (the model to use on new scenes)."""
+
+    def mean(self, field: str) -> float:
+        return float(np.mean([getattr(r, field) for r in self.splits]))
+
+    def std(self, field: str) -> float:
+        return float(np.std([getattr(r, field) for r in self.splits]))
+
+    @property
+    def curve(self) -> LearningCurve | None:
+        """The first split's learning curve."""
+        return self.splits[0].curve
+
+    def row(self) -> dict:
+        first = self.splits[0].row()
+        row = {
+            "pipeline": self.pipeline,
+            "splits": len(self.splits),
+            "box_accuracy_all_demonstrations": self.box_accuracy_all,
+        }
+        for field in ("box_accuracy", "rank_accuracy", "mse_test", "mse_train"):
+            row[field] = self.mean(field)
+            row[f"{field}_std"] = self.std(field)
+            row[f"{field}_per_split"] = [getattr(r, field) for r in self.splits]
+        for key in ("n_train", "n_test", "n_test_demonstrations", "n_demonstrations", "unlabelled"):
+            row[key] = first[key]
+        row["lambda_alpha_per_split"] = [(r.lambda_l2, r.alpha_l1) for r in self.splits]
+        return row
+
+
+def run_protocol(
+    demos: list[Demonstration] | list[DemoCandidates],
+    pipeline: Pipeline,
+    *,
+    n_splits: int = 5,
+    seed: int = 0,
+    n_resamples: int = 20,
+    n_train: int = 100,
+    n_test: int = 25,
+) -> ProtocolResult:
+    """`run_experiment` over n_splits random splits (seeds seed, seed + 1, ...; the learning
+    curve on the first only), box accuracy over all demonstrations, and the model fitted on
+    all labelled demonstrations."""
+    candidates = [
+        d if isinstance(d, DemoCandidates) else extract_candidates(d, pipeline) for d in demos
+    ]
+    splits = [
+        run_experiment(
+            candidates,
+            pipeline,
+            n_train=n_train,
+            n_test=n_test,
+            seed=seed + k,
+            n_resamples=n_resamples if k == 0 else 0,
+        )
+        for k in range(n_splits)
+    ]
+    labelled = [d for d in candidates if d.labelled]
+    return ProtocolResult(
+        pipeline=pipeline.name,
+        splits=splits,
+        box_accuracy_all=box_accuracy([(d.boxes, d.body_masks) for d in candidates]),
+        model=fit_model(pipeline, labelled, meta=training_meta(labelled)),
+    )

@@ -23,10 +23,10 @@ from dwellcam.analysis.annotate import annotate, write_png
 from dwellcam.analysis.dataset import open_dataset
 from dwellcam.analysis.experiments import (
     PAPER_RESULTS,
-    ExperimentResult,
+    ProtocolResult,
     evaluate_model,
     extract_candidates,
-    run_experiment,
+    run_protocol,
 )
 from dwellcam.analysis.metrics import plot_learning_curve
 from dwellcam.analysis.scene_generators import SceneGenerationConfig, preset
@@ -49,6 +49,11 @@ class ReproductionConfig:
     seed: int = 0
     """Seed of the first demonstration; generalisation scenes use seeds from 100000 on."""
     split_seed: int = 0
+    n_splits: int = 5
+    """Random train/test splits the protocol is repeated over (the tables show the mean)."""
+    n_train: int = 100
+    n_test: int = 25
+    """Candidate viewpoints for training and testing (the paper's 100 and 25)."""
     n_resamples: int = 20
 
 
@@ -73,8 +78,8 @@ def generalisation_config(experiment: int, base: SceneGenerationConfig) -> Scene
 @dataclasses.dataclass
 class ExperimentReport:
     experiment: int
-    results: dict[str, ExperimentResult]
-    """Pipeline name -> protocol result."""
+    results: dict[str, ProtocolResult]
+    """Pipeline name -> protocol result (over n_splits splits)."""
     generalisation: dict[str, dict]
     """Pipeline name -> metrics of its model on the generalisation scenes."""
 
@@ -103,8 +108,14 @@ def reproduce_experiment(
     results, generalisation = {}, {}
     for name, make in PIPELINES.items():
         pipeline = make()
-        result = run_experiment(
-            demos, pipeline, seed=config.split_seed, n_resamples=config.n_resamples
+        result = run_protocol(
+            demos,
+            pipeline,
+            n_splits=config.n_splits,
+            seed=config.split_seed,
+            n_resamples=config.n_resamples,
+            n_train=config.n_train,
+            n_test=config.n_test,
         )
         results[name] = result
         candidates = [extract_candidates(d, pipeline) for d in gen_demos]
@@ -142,42 +153,52 @@ def _percent(value: float) -> str:
     return "   n/a" if value is None or not math.isfinite(value) else f"{100 * value:5.1f}%"
 
 
+def _mean_std(result: ProtocolResult, field: str, *, percent: bool) -> str:
+    mean, std = result.mean(field), result.std(field)
+    if percent:
+        return f"{100 * mean:5.1f}% +-{100 * std:4.1f}"
+    return f"{mean:6.3f} +-{std:5.3f}"
+
+
 def format_report(report: ExperimentReport) -> str:
-    """One table: the paper's figures | paper-faithful here | improved here."""
+    """One table: the paper's figures | paper-faithful here | improved here (means +- std over
+    the random splits; box accuracy also over every recorded demonstration)."""
     box, rank, test_mse, train_mse = PAPER_RESULTS[report.experiment]
     paper, improved = report.results["paper"], report.results["improved"]
+    n_splits = len(paper.splits)
+
+    def both(field, percent):
+        return _mean_std(paper, field, percent=percent), _mean_std(improved, field, percent=percent)
+
+    first_p, first_i = paper.splits[0], improved.splits[0]
     rows = [
+        ("box accuracy (test demos)", _percent(box), *both("box_accuracy", True)),
         (
-            "box accuracy",
-            _percent(box),
-            _percent(paper.box_accuracy),
-            _percent(improved.box_accuracy),
-        ),
-        (
-            "rank accuracy",
-            _percent(rank),
-            _percent(paper.rank_accuracy),
-            _percent(improved.rank_accuracy),
-        ),
-        ("test MSE", f"{test_mse:6.3f}", f"{paper.mse_test:6.3f}", f"{improved.mse_test:6.3f}"),
-        ("train MSE", f"{train_mse:6.3f}", f"{paper.mse_train:6.3f}", f"{improved.mse_train:6.3f}"),
-        (
-            "lambda, alpha",
+            "box accuracy (all demos)",
             "",
-            f"{paper.lambda_l2:g}, {paper.alpha_l1:g}",
-            f"{improved.lambda_l2:g}, {improved.alpha_l1:g}",
+            _percent(paper.box_accuracy_all),
+            _percent(improved.box_accuracy_all),
+        ),
+        ("rank accuracy", _percent(rank), *both("rank_accuracy", True)),
+        ("test MSE", f"{test_mse:6.3f}", *both("mse_test", False)),
+        ("train MSE", f"{train_mse:6.3f}", *both("mse_train", False)),
+        (
+            "lambda, alpha (split 1)",
+            "",
+            f"{first_p.lambda_l2:g}, {first_p.alpha_l1:g}",
+            f"{first_i.lambda_l2:g}, {first_i.alpha_l1:g}",
         ),
         (
             "train / test candidates",
             "100 / 25",
-            f"{paper.n_train} / {paper.n_test}",
-            f"{improved.n_train} / {improved.n_test}",
+            f"{first_p.n_train} / {first_p.n_test}",
+            f"{first_i.n_train} / {first_i.n_test}",
         ),
         (
             "test demonstrations",
             "",
-            f"{paper.n_test_demonstrations}",
-            f"{improved.n_test_demonstrations}",
+            f"{first_p.n_test_demonstrations}",
+            f"{first_i.n_test_demonstrations}",
         ),
         (
             "new scenes: rank accuracy",
@@ -193,10 +214,11 @@ def format_report(report: ExperimentReport) -> str:
         ),
     ]
     lines = [
-        f"Experiment {report.experiment}",
-        f"  {'':27s} {'paper (reported)':>18s} {'paper-faithful':>16s} {'improved':>12s}",
+        f"Experiment {report.experiment} ({paper.splits[0].n_demonstrations} "
+        f"demonstrations; means +- std over {n_splits} random splits)",
+        f"  {'':27s} {'paper (reported)':>17s} {'paper-faithful':>17s} {'improved':>17s}",
     ]
-    lines += [f"  {a:27s} {b:>18s} {c:>16s} {d:>12s}" for a, b, c, d in rows]
+    lines += [f"  {a:27s} {b:>17s} {c:>17s} {d:>17s}" for a, b, c, d in rows]
     return "\n".join(lines)
 
 

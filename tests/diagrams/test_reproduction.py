@@ -1,0 +1,48 @@
+"""The reproduction driver end to end, small: record, protocol with both pipelines over
+splits, generalisation scenes, tables, CSV/JSON, learning curves, models."""
+
+import json
+
+import pytest
+
+from dwellcam.analysis.viewpoint_model import ViewpointModel
+from dwellcam.diagrams.reproduction import (
+    ReproductionConfig,
+    format_report,
+    reproduce_experiment,
+    write_reports,
+)
+
+pytestmark = pytest.mark.render
+
+
+def test_reproduce_one_experiment_small(tmp_path):
+    config = ReproductionConfig(
+        experiments=[3],
+        demos={3: 8},
+        generalisation_demos=3,
+        image_size=(192, 108),
+        workers=1,
+        n_train=12,
+        n_test=6,
+        n_splits=2,
+        n_resamples=2,
+    )
+    report = reproduce_experiment(config, 3, tmp_path)
+    assert set(report.results) == {"paper", "improved"}
+    improved = report.results["improved"]
+    assert len(improved.splits) == 2 and improved.splits[0].curve is not None
+    assert improved.splits[1].curve is None  # the learning curve is drawn on split 1 only
+    assert 0.0 <= improved.box_accuracy_all <= 1.0
+    text = format_report(report)
+    assert "Experiment 3" in text and "70.5%" in text and "new scenes" in text
+    write_reports([report], tmp_path)
+    rows = json.loads((tmp_path / "results.json").read_text())
+    assert [r["pipeline"] for r in rows] == ["paper (reported)", "paper", "improved"]
+    assert (tmp_path / "results.csv").read_text().startswith("experiment,pipeline")
+    for name in ("paper", "improved"):
+        assert (tmp_path / f"learning_curve_exp3_{name}.png").stat().st_size > 1000
+        model = ViewpointModel.load(tmp_path / f"model_exp3_{name}.json")
+        assert model.experiment == 3 and model.pipeline.name == name
+    assert len(list((tmp_path / "examples").glob("*.png"))) == 6
+    assert (tmp_path / "data" / "exp3_new" / "index.json").exists()
