@@ -309,7 +309,7 @@ def run_protocol(
     demos: list[Demonstration] | list[DemoCandidates],
     pipeline: Pipeline,
     *,
-    n_splits: int = 5,
+    n_splits: int = 10,
     seed: int = 0,
     n_resamples: int = 20,
     n_train: int = 100,

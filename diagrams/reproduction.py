@@ -49,8 +49,9 @@ class ReproductionConfig:
     seed: int = 0
     """Seed of the first demonstration; generalisation scenes use seeds from 100000 on."""
     split_seed: int = 0
-    n_splits: int = 5
-    """Random train/test splits the protocol is repeated over (the tables show the mean)."""
+    n_splits: int = 10
+    """Random train/test splits the protocol is repeated over (the tables show the mean: a
+    split's 25 test candidates are only 3-10 demonstrations)."""
     n_train: int = 100
     n_test: int = 25
     """Candidate viewpoints for training and testing (the paper's 100 and 25)."""
