@@ -150,6 +150,7 @@ def build_autocam(
             geometry=view,
             max_speed=scenario.guard.max_speed,
             period=period,
+            land=_landing(scenario, geometry),
         ),
     )
     image = rig.outputs["color_image_left"]

@@ -13,6 +13,7 @@ from dwellcam.analysis.ranker import Ranker
 from dwellcam.analysis.scene import PhantomScene, ground_truth
 from dwellcam.analysis.scene_generators import generate_scene
 from dwellcam.analysis.viewpoint_model import ViewpointModel, improved_pipeline
+from dwellcam.analysis.viewpoint_planning import PlannerConfig
 from dwellcam.diagrams.autocam import (
     CENTRING_TOLERANCE_PX_1080P,
     AutocamScenario,
@@ -110,3 +111,20 @@ def test_targets_at_and_beyond_the_edge_of_the_certified_workspace(model, x, rea
         assert stop.pan.shortfall == pytest.approx(0.0025, abs=3e-4)
         assert status.unreachable == [stop]
     assert np.abs(commanded[:, 0]).max() == pytest.approx(min(x, 0.008), abs=2e-4)
+
+
+@pytest.mark.parametrize("tick_aware", [True, False])
+def test_the_platform_lands_on_the_refined_pan_despite_tick_rounding(model, tick_aware):
+    """Scene 200016 of experiment 1: plainly rounded XL-320 goals leave its blue disc about
+    0.14 mm (10 px at 1080p) off the axis; the tick-aware landing brings it within 6 px."""
+    generated = generate_scene(1, 200016)
+    scenario = AutocamScenario(
+        scene=generated.scene,
+        visualization=Visualization(meshcat=False),
+        planner=PlannerConfig(tick_aware=tick_aware),
+    )
+    station = build_autocam(scenario, model=model)
+    run = run_autocam(station, duration=scenario.duration)
+    (target,) = generated.targets
+    error = centroid_error(run, station, target)
+    assert (error <= 6.0) if tick_aware else (error > 8.0), error
