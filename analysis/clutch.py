@@ -227,6 +227,16 @@ def command_offsets(
     return offsets
 
 
+def _rotated_row(K: list, T: list, i: int) -> list:
+    """Row i of K[:3, :3] T[:3, :3] for row-major top 3x4 blocks given as flat lists."""
+    k0, k1, k2 = K[4 * i : 4 * i + 3]
+    return [k0 * T[j] + k1 * T[4 + j] + k2 * T[8 + j] for j in range(3)]
+
+
+def _dot3(u: list, v: list) -> float:
+    return u[0] * v[0] + u[1] * v[1] + u[2] * v[2]
+
+
 class PackedClutch:
     """`clutch_step` and `command_offsets` on a packed state vector, for control loops.
 
@@ -282,7 +292,9 @@ class PackedClutch:
         self, vector: np.ndarray, T_mw_mc: np.ndarray, *, pedal_pressed: bool, valid: bool
     ) -> np.ndarray:
         """The packed state after one control step (see `clutch_step`)."""
-        valid = bool(valid) and bool(np.isfinite(T_mw_mc).all())
+        rows = np.asarray(T_mw_mc, dtype=float)[:3].tolist()
+        flat = rows[0] + rows[1] + rows[2]  # the top 3x4 of T_mw_mc, row-major
+        valid = bool(valid) and all(map(math.isfinite, flat))
         initialised, pressed = vector[0] > 0.5, vector[1] > 0.5
         engaged = bool(pedal_pressed) and valid
         if not initialised or engaged != pressed:  # a transition: the reference path
@@ -296,17 +308,22 @@ class PackedClutch:
             return self._pack(state)
         new = vector.copy()
         if valid:
-            new[self._LAST] = T_mw_mc[:3, :].ravel()
+            new[self._LAST] = flat
         if pressed:
-            K = vector[self._K].reshape(3, 4)
-            start = vector[self._START].reshape(3, 4)
-            R_now = K[:, :3] @ T_mw_mc[:3, :3]
-            p_now = K[:, :3] @ T_mw_mc[:3, 3] + K[:, 3]
-            offsets = np.zeros(6)
+            # Python floats: a dozen products per step, where numpy's call overhead dominates.
+            # T_sw_mc = K T_mw_mc (top 3x4 of each), offsets from its change since the start.
+            K = vector[self._K].tolist()
+            start = vector[self._START].tolist()
+            offsets = [0.0] * 6
+            t03, t13, t23 = flat[3], flat[7], flat[11]
             for i in self._axes:
-                offsets[i] = self.config.scale * (p_now[i] - start[i, 3])
+                k0, k1, k2, k3 = K[4 * i : 4 * i + 4]
+                p_now = k0 * t03 + k1 * t13 + k2 * t23 + k3
+                offsets[i] = self.config.scale * (p_now - start[4 * i + 3])
             if self._yaw:
-                dR = R_now @ start[:, :3].T
-                offsets[5] = self.config.rotation_scale * math.atan2(dR[1, 0], dR[0, 0])
+                # dR = R_now R_start^T; the yaw from its first column, dR[0,0] and dR[1,0].
+                c = _dot3(_rotated_row(K, flat, 0), start[0:3])
+                d = _dot3(_rotated_row(K, flat, 1), start[0:3])
+                offsets[5] = self.config.rotation_scale * math.atan2(d, c)
             new[self.OFFSETS] = offsets
         return new

@@ -97,24 +97,28 @@ class WorkspaceGuardLogic:
             )
         self.low, self.high = -high, high
         self._low, self._high = self.low.tolist(), self.high.tolist()
+        self._max_step, self._max_turn = config.max_speed, config.max_angular_speed
 
     def step(self, request: np.ndarray, previous: np.ndarray, dt: float) -> tuple[np.ndarray, bool]:
         """(safe offsets, limited) for a requested offsets (6,) given the previous safe one."""
         request = np.asarray(request, dtype=float)
-        if request.shape != (6,) or not np.isfinite(request).all():
+        req = request.tolist()
+        if request.shape != (6,) or not all(map(math.isfinite, req)):
             return np.array(previous, dtype=float), True
         # Python floats: six numbers per control step, where numpy's call overhead dominates.
-        req = request.tolist()
         prev = np.asarray(previous, dtype=float).tolist()
-        target = [min(max(r, lo), hi) for r, lo, hi in zip(req, self._low, self._high, strict=True)]
-        delta = [t - p for t, p in zip(target, prev, strict=True)]
-        translation = math.sqrt(delta[0] ** 2 + delta[1] ** 2 + delta[2] ** 2)
-        rotation = math.sqrt(delta[3] ** 2 + delta[4] ** 2 + delta[5] ** 2)
+        delta = [
+            min(max(r, lo), hi) - p
+            for r, lo, hi, p in zip(req, self._low, self._high, prev, strict=True)
+        ]
+        d0, d1, d2, d3, d4, d5 = delta
+        translation = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+        rotation = math.sqrt(d3 * d3 + d4 * d4 + d5 * d5)
         shrink = 1.0
         if translation > 0:
-            shrink = min(shrink, self.config.max_speed * dt / translation)
+            shrink = min(shrink, self._max_step * dt / translation)
         if rotation > 0:
-            shrink = min(shrink, self.config.max_angular_speed * dt / rotation)
+            shrink = min(shrink, self._max_turn * dt / rotation)
         safe = [p + shrink * d for p, d in zip(prev, delta, strict=True)]
         limited = any(abs(s - r) > 1e-12 for s, r in zip(safe, req, strict=True))
         return np.array(safe), limited

@@ -28,6 +28,7 @@ the angular velocity of P in B and the velocity of P's origin, both expressed in
 All functions are plain numpy and vectorised over leading batch dimensions where stated.
 """
 
+import copy
 import dataclasses
 import enum
 import math
@@ -427,31 +428,88 @@ def _inverse_kinematics_single(
 ) -> IkResult:
     """The same closed form for one pose with Python floats: numpy's per-call overhead
     dominates for six legs, and control loops call IK once per step."""
-    legs = _derived(geometry)[2]
-    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = R_BP.tolist()
-    px, py, pz = p_BP.tolist()
-    a, s = geometry.horn_length, geometry.rod_length
-    k = s * s - a * a
+    return _solve_single(_single_constants(geometry), R_BP, p_BP)
+
+
+def _single_constants(geometry: StewartGeometry) -> tuple:
+    """(per-leg constants, 2 a, s^2 - a^2, servo low, servo high) for `_solve_single`."""
+    a, s = float(geometry.horn_length), float(geometry.rod_length)
     low, high = (float(v) for v in geometry.servo_limits)
+    return _derived(geometry)[2], 2.0 * a, s * s - a * a, low, high
+
+
+_OK, _NON_FINITE, _NO_SOLUTION, _SERVO_LIMIT = (
+    int(code)
+    for code in (
+        LegStatus.OK,
+        LegStatus.NON_FINITE,
+        LegStatus.NO_SOLUTION,
+        LegStatus.SERVO_LIMIT,
+    )
+)
+
+
+class SinglePoseIk:
+    """`inverse_kinematics` of one pose at a time for a fixed geometry, for control loops.
+
+    The geometry's constants are taken once (later edits of the geometry object do not
+    apply); each call is the closed form with Python floats (about 5x faster than numpy on
+    six legs). Same results as `inverse_kinematics` (a test compares them); a geometry with
+    a ball-joint limit uses the general path, which checks the joints.
+    """
+
+    def __init__(self, geometry: StewartGeometry):
+        self._geometry = copy.deepcopy(geometry)
+        self._general = geometry.ball_joint_limit is not None
+        self._constants = _single_constants(geometry)
+
+    def __call__(self, R_BP: np.ndarray, p_BP: np.ndarray) -> IkResult:
+        if self._general:
+            return inverse_kinematics(self._geometry, R_BP, p_BP)
+        return _solve_single(self._constants, R_BP, p_BP)
+
+    def angles_or_none(self, X_BP: np.ndarray) -> list[float] | None:
+        """The six angles (rad) for a pose given as its top 3x4 (or full 4x4) matrix, or
+        None when it is not reachable: the lean form a control loop needs each step."""
+        X_BP = np.asarray(X_BP, dtype=float)
+        if self._general:
+            ik = inverse_kinematics(self._geometry, X_BP[:3, :3], X_BP[:3, 3])
+            return ik.angles.tolist() if ik.reachable else None
+        angles, status = _solve_rows(self._constants, X_BP[:3].tolist())
+        return None if any(status) else angles
+
+
+def _solve_single(constants: tuple, R_BP: np.ndarray, p_BP: np.ndarray) -> IkResult:
+    X = np.empty((3, 4))
+    X[:, :3], X[:, 3] = R_BP, p_BP
+    angles, status = _solve_rows(constants, X.tolist())
+    return IkResult(
+        angles=np.array(angles),
+        leg_status=np.array(status, dtype=np.int8),
+        reachable=np.bool_(not any(status)),
+    )
+
+
+def _solve_rows(constants: tuple, rows: list) -> tuple[list[float], list[int]]:
+    """(angles, leg status codes) for one pose given as the rows of its top 3x4 matrix."""
+    legs, two_a, k, low, high = constants
+    (r00, r01, r02, px), (r10, r11, r12, py), (r20, r21, r22, pz) = rows
     angles, status = [], []
-    ok = True
     for ax, ay, az, bx, by, bz, ca, sa, branch in legs:
         lx = r00 * ax + r01 * ay + r02 * az + px - bx
         ly = r10 * ax + r11 * ay + r12 * az + py - by
         lz = r20 * ax + r21 * ay + r22 * az + pz - bz
-        e = 2 * a * lz
+        e = two_a * lz
         f = ca * lx + sa * ly
         g = lx * lx + ly * ly + lz * lz - k
         r = math.sqrt(e * e + f * f)
         if not (math.isfinite(r) and math.isfinite(g)):
             angles.append(math.nan)
-            status.append(LegStatus.NON_FINITE)
-            ok = False
+            status.append(_NON_FINITE)
             continue
         if not abs(g) <= r:
             angles.append(math.nan)
-            status.append(LegStatus.NO_SOLUTION)
-            ok = False
+            status.append(_NO_SOLUTION)
             continue
         alpha = math.atan2(e, f) + branch * math.acos(max(-1.0, min(1.0, g / r)))
         if alpha > math.pi:
@@ -460,16 +518,11 @@ def _inverse_kinematics_single(
             alpha += 2 * math.pi
         if low <= alpha <= high:
             angles.append(alpha)
-            status.append(LegStatus.OK)
+            status.append(_OK)
         else:
             angles.append(math.nan)
-            status.append(LegStatus.SERVO_LIMIT)
-            ok = False
-    return IkResult(
-        angles=np.array(angles),
-        leg_status=np.array(status, dtype=np.int8),
-        reachable=np.bool_(ok),
-    )
+            status.append(_SERVO_LIMIT)
+    return angles, status
 
 
 def horn_tips(geometry: StewartGeometry, angles: np.ndarray) -> np.ndarray:
@@ -777,15 +830,17 @@ def pose_from_offsets(geometry: StewartGeometry, offsets: np.ndarray):
 def rotation_to_rpy(R: np.ndarray) -> np.ndarray:
     """(3, 3) -> (3,) roll, pitch, yaw with R = Rz(yaw) Ry(pitch) Rx(roll), pitch in
     [-pi/2, pi/2] (Drake's RollPitchYaw convention)."""
-    R = np.asarray(R, dtype=float)
-    pitch = math.atan2(-R[2, 0], math.hypot(R[0, 0], R[1, 0]))
-    roll = math.atan2(R[2, 1], R[2, 2])
-    yaw = math.atan2(R[1, 0], R[0, 0])
-    return np.array([roll, pitch, yaw])
+    return np.array(_rpy_of(np.asarray(R, dtype=float).tolist()))
+
+
+def _rpy_of(R: list) -> list:
+    (r00, _, _), (r10, _, _), (r20, r21, r22) = R
+    return [math.atan2(r21, r22), math.atan2(-r20, math.hypot(r00, r10)), math.atan2(r10, r00)]
 
 
 def offsets_from_pose(geometry: StewartGeometry, R_BP: np.ndarray, p_BP: np.ndarray) -> np.ndarray:
     """(6,) offsets about home [x, y, z, roll, pitch, yaw] of one pose; the inverse of
     `pose_from_offsets` (away from pitch = +-90 deg)."""
-    p = np.asarray(p_BP, dtype=float) - np.array([0.0, 0.0, geometry.home_height])
-    return np.concatenate([p, rotation_to_rpy(R_BP)])
+    x, y, z = np.asarray(p_BP, dtype=float).tolist()
+    rpy = _rpy_of(np.asarray(R_BP, dtype=float).tolist())
+    return np.array([x, y, z - geometry.home_height, *rpy])

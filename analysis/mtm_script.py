@@ -149,6 +149,7 @@ class MtmScriptArrays:
     def __post_init__(self):
         # Python lists for the per-step lookups (bisect on a list beats numpy for one value).
         object.__setattr__(self, "_times", self.t.tolist())
+        object.__setattr__(self, "_poses", self.pose.tolist())
         object.__setattr__(self, "_pedal", self.pedal.tolist())
         object.__setattr__(self, "_valid", self.valid.tolist())
 
@@ -164,7 +165,9 @@ class MtmScriptArrays:
             return self.pose[k].copy()
         t0, t1 = self._times[k], self._times[k + 1]
         w = (time - t0) / (t1 - t0)
-        return self.pose[k] + w * (self.pose[k + 1] - self.pose[k])
+        return np.array(
+            [a + w * (b - a) for a, b in zip(self._poses[k], self._poses[k + 1], strict=True)]
+        )
 
     def pedal_at(self, time: float) -> bool:
         return self._pedal[self.index(time)]

@@ -69,6 +69,55 @@ def servo_step(
     return angles + np.minimum(np.maximum(step, -limit), limit)
 
 
+class ServoBank:
+    """`servo_step` then `quantise_angles` for one configuration, mirroring and step dt, with
+    the constants worked out once: the per-step path of a simulated servo bank.
+
+    Gives the same numbers as the two reference functions (a test compares them exactly:
+    Python's round() rounds half to even like np.rint). A control loop calls it every
+    millisecond; with Python floats on six servos it costs about a third of the numpy
+    reference functions, whose per-call set-up was most of their cost."""
+
+    def __init__(self, config: ServoModelConfig, mirrored, dt: float):
+        config.validate()
+        model = config.tick_model
+        self._quantised = config.quantise
+        self._ticks_per_angle = [  # signed: a mirrored servo counts the other way
+            -model.ticks_per_rad if m else model.ticks_per_rad for m in map(bool, mirrored)
+        ]
+        self._center = float(model.center_ticks)
+        self._max_ticks = float(model.max_ticks)
+        self._gain = 1.0 - math.exp(-dt / config.time_constant)
+        self._limit = config.max_speed * dt
+
+    def _quantise(self, angles: list) -> list:
+        if not self._quantised:
+            return angles
+        if not all(map(math.isfinite, angles)):
+            raise ValueError(f"servo angles must be finite, got {angles}")
+        center, high = self._center, self._max_ticks
+        out = []
+        for angle, per_rad in zip(angles, self._ticks_per_angle, strict=True):
+            ticks = min(max(float(round(center + angle * per_rad)), 0.0), high)
+            out.append((ticks - center) / per_rad)
+        return out
+
+    def quantise(self, angles: np.ndarray) -> np.ndarray:
+        """Angles (6,) rad as whole ticks (unchanged if quantisation is off); raises
+        ValueError for non-finite angles, as `angles_to_ticks`."""
+        return np.array(self._quantise(np.asarray(angles, dtype=float).tolist()))
+
+    def step(self, angles: np.ndarray, goals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(true horn angles after dt, their tick readings) moving toward the goals (6,)."""
+        goals = self._quantise(np.asarray(goals, dtype=float).tolist())
+        gain, limit = self._gain, self._limit
+        new = [
+            angle + min(max((goal - angle) * gain, -limit), limit)
+            for angle, goal in zip(np.asarray(angles, dtype=float).tolist(), goals, strict=True)
+        ]
+        return np.array(new), np.array(self._quantise(new))
+
+
 def best_quantised_pan(
     geometry,
     config: ServoModelConfig,

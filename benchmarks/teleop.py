@@ -3,7 +3,9 @@
 - loop: the full master -> clutch -> guard -> IK -> servos (-> FK) Diagram of
   diagrams/teleop.py at a 1 kHz control rate without rendering, driven by a scripted master
   that keeps the pedal pressed and moves; the figure is simulated seconds per wall second
-  (a ratio against real time, the baseline every hardware run has to keep).
+  (a ratio against real time, the baseline every hardware run has to keep), the median of
+  `repeats` runs, with the best beside it (the machine's capability when other processes
+  leave it alone: on a shared 2-core VM single runs vary by +-30 %).
 - render: steady-state stereo colour frames at 1920x1080 and at the tests' 384x216, against
   one mono 1080p frame (benchmarks/render.py).
 """
@@ -14,6 +16,7 @@ import numpy as np
 from pydrake.systems.analysis import Simulator
 
 from dwellcam.analysis.mtm_script import MtmScript
+from dwellcam.benchmarks import render
 from dwellcam.diagrams.teleop import Scenario, ScriptedMtm, build_teleop
 
 GOALS = {"loop_realtime_factor_1khz": ">= 10", "stereo_full_fps": ">= 5"}
@@ -37,10 +40,17 @@ def _loop_realtime_factor(*, control_period: float, duration: float) -> float:
     return duration / (time.perf_counter() - start)
 
 
-def run(*, duration: float = 5.0) -> dict:
-    return {
-        "loop_realtime_factor_1khz": _loop_realtime_factor(control_period=0.001, duration=duration),
-        "loop_realtime_factor_200hz": _loop_realtime_factor(
-            control_period=0.005, duration=duration
-        ),
-    }
+def run(*, duration: float = 2.0, repeats: int = 5, render_frames: int = 8) -> dict:
+    results = {}
+    for key, period in (("1khz", 0.001), ("200hz", 0.005)):
+        factors = [
+            _loop_realtime_factor(control_period=period, duration=duration) for _ in range(repeats)
+        ]
+        results[f"loop_realtime_factor_{key}"] = float(np.median(factors))
+        results[f"loop_realtime_factor_{key}_best"] = float(np.max(factors))
+    figures = render.run(frames=render_frames, detailed=False)
+    for key in ("stereo_full_fps", "stereo_full_fps_best", "stereo_small_fps"):
+        results[key] = figures[key]
+    results["stereo_full_ratio_to_mono_full"] = figures["stereo_color_full_ratio_to_mono_full"]
+    results["load_average_1min"] = figures["load_average_1min"]
+    return results

@@ -1,6 +1,5 @@
 """CameraClutch: the paper's pedal-gated master-to-platform mapping (section V-B)."""
 
-import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
 from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem, ValueProducer
@@ -75,7 +74,7 @@ class CameraClutch(LeafSystem):
 
     def _update(self, context, discrete_state):
         new = self._next.Eval(context)
-        if np.array_equal(new, context.get_discrete_state(self._state).get_value()):
+        if new.tobytes() == context.get_discrete_state(self._state).get_value().tobytes():
             return EventStatus.DidNothing()  # steady: leave the state (and its dependents) alone
         discrete_state.get_mutable_vector(self._state).SetFromVector(new)
         return EventStatus.Succeeded()

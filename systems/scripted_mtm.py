@@ -1,7 +1,7 @@
 """ScriptedMtm: plays an MtmScript (a timed list of master poses and pedal states)."""
 
 from pydrake.common.value import AbstractValue
-from pydrake.math import RigidTransform, RollPitchYaw
+from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 from dwellcam.analysis.mtm_script import MtmScript
@@ -19,6 +19,7 @@ class ScriptedMtm(LeafSystem):
     def __init__(self, *, script: MtmScript):
         super().__init__()
         self._script = script.arrays()
+        self._rotation = (None, RotationMatrix())  # (rpy, R): a held orientation is reused
         self.DeclareAbstractOutputPort(
             "X_MwM", lambda: AbstractValue.Make(RigidTransform()), self._calc_pose
         )
@@ -31,7 +32,10 @@ class ScriptedMtm(LeafSystem):
 
     def _calc_pose(self, context, output) -> None:
         pose = self._script.pose_at(context.get_time())
-        output.set_value(RigidTransform(RollPitchYaw(pose[3:]), pose[:3]))
+        rpy = tuple(pose[3:].tolist())
+        if rpy != self._rotation[0]:
+            self._rotation = (rpy, RotationMatrix(RollPitchYaw(*rpy)))
+        output.set_value(RigidTransform(self._rotation[1], pose[:3]))
 
     def _calc_pedal(self, context, output: BasicVector) -> None:
         output.SetAtIndex(0, float(self._script.pedal_at(context.get_time())))

@@ -3,7 +3,7 @@
 from pydrake.systems.framework import LeafSystem
 
 from dwellcam.analysis.kinematics import StewartGeometry, inverse_kinematics
-from dwellcam.analysis.servo_model import ServoModelConfig, quantise_angles, servo_step
+from dwellcam.analysis.servo_model import ServoBank, ServoModelConfig
 
 
 class SimulatedServos(LeafSystem):
@@ -23,23 +23,16 @@ class SimulatedServos(LeafSystem):
     def __init__(self, *, geometry: StewartGeometry, config: ServoModelConfig, period: float):
         super().__init__()
         self._config = config.validate()
-        self._mirrored = tuple(bool(m) for m in geometry.mirrored)
-        self._period = period
+        self._bank = ServoBank(self._config, geometry.mirrored, period)
         self._goals = self.DeclareVectorInputPort("servo_angles_commanded", 6)
         home = inverse_kinematics(geometry, *geometry.home_pose).angles
         self._angles = self.DeclareDiscreteState(home)
-        self._readings = self.DeclareDiscreteState(
-            quantise_angles(self._config, home, self._mirrored)
-        )
+        self._readings = self.DeclareDiscreteState(self._bank.quantise(home))
         self.DeclareStateOutputPort("servo_angles_measured", self._readings)
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
 
     def _update(self, context, discrete_state) -> None:
         angles = context.get_discrete_state(self._angles).get_value()
-        new = servo_step(
-            self._config, angles, self._goals.Eval(context), self._period, self._mirrored
-        )
+        new, readings = self._bank.step(angles, self._goals.Eval(context))
         discrete_state.get_mutable_vector(self._angles).SetFromVector(new)
-        discrete_state.get_mutable_vector(self._readings).SetFromVector(
-            quantise_angles(self._config, new, self._mirrored)
-        )
+        discrete_state.get_mutable_vector(self._readings).SetFromVector(readings)

@@ -4,7 +4,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
 from pydrake.systems.framework import LeafSystem
 
-from dwellcam.analysis.kinematics import StewartGeometry, inverse_kinematics
+from dwellcam.analysis.kinematics import SinglePoseIk, StewartGeometry, inverse_kinematics
 
 
 class StewartPlatformIk(LeafSystem):
@@ -25,7 +25,7 @@ class StewartPlatformIk(LeafSystem):
 
     def __init__(self, *, geometry: StewartGeometry, period: float):
         super().__init__()
-        self._geometry = geometry
+        self._ik = SinglePoseIk(geometry)
         self._X_BP_desired = self.DeclareAbstractInputPort(
             "X_BP_desired", AbstractValue.Make(RigidTransform())
         )
@@ -37,8 +37,7 @@ class StewartPlatformIk(LeafSystem):
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._solve)
 
     def _solve(self, context, discrete_state) -> None:
-        X = self._X_BP_desired.Eval(context).GetAsMatrix4()
-        ik = inverse_kinematics(self._geometry, X[:3, :3], X[:3, 3])
-        if ik.reachable:
-            discrete_state.get_mutable_vector(self._angles).SetFromVector(ik.angles)
-        discrete_state.get_mutable_vector(self._reachable).SetAtIndex(0, float(ik.reachable))
+        angles = self._ik.angles_or_none(self._X_BP_desired.Eval(context).GetAsMatrix34())
+        if angles is not None:
+            discrete_state.get_mutable_vector(self._angles).SetFromVector(angles)
+        discrete_state.get_mutable_vector(self._reachable).SetAtIndex(0, float(angles is not None))

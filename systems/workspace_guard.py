@@ -61,11 +61,11 @@ class WorkspaceGuard(LeafSystem):
         request = offsets_from_pose(self._geometry, X[:3, :3], X[:3, 3])
         previous = context.get_discrete_state(self._offsets).get_value()
         safe, limited = self._logic.step(request, previous, self._period)
-        value.set_value(np.append(safe, float(limited)))
+        value.set_value(np.array([*safe.tolist(), float(limited)]))
 
     def _update(self, context, discrete_state):
         new = self._next.Eval(context)[:6]
-        if np.array_equal(new, context.get_discrete_state(self._offsets).get_value()):
+        if new.tobytes() == context.get_discrete_state(self._offsets).get_value().tobytes():
             return EventStatus.DidNothing()  # steady: leave the state (and its dependents) alone
         discrete_state.get_mutable_vector(self._offsets).SetFromVector(new)
         return EventStatus.Succeeded()

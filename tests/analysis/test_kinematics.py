@@ -8,6 +8,7 @@ from hypothesis import strategies as st
 from dwellcam.analysis.kinematics import (
     ForwardKinematicsError,
     LegStatus,
+    SinglePoseIk,
     StewartGeometry,
     forward_kinematics,
     horn_tips,
@@ -114,6 +115,32 @@ def test_batch_matches_single_and_broadcasts():
     np.testing.assert_allclose(batch.angles[2, 3], single.angles, rtol=0, atol=1e-14)
     broadcast = inverse_kinematics(SPRK, np.eye(3), p)  # one rotation for all translations
     assert broadcast.angles.shape == (4, 5, 6)
+
+
+def test_single_pose_solver_matches_the_batch_path_reachable_or_not():
+    rng = np.random.default_rng(2)
+    # Wide enough that many poses break a servo limit or have no solution.
+    offs = rng.uniform(-1, 1, (300, 6)) * [0.04, 0.04, 0.02, 0.2, 0.2, 0.6]
+    offs[::50] = np.nan
+    R, p = pose_from_offsets(SPRK, offs)
+    batch = inverse_kinematics(SPRK, R, p)
+    solve = SinglePoseIk(SPRK)
+    for k in range(len(offs)):
+        one = solve(R[k], p[k])
+        np.testing.assert_allclose(one.angles, batch.angles[k], rtol=0, atol=1e-14)
+        np.testing.assert_array_equal(one.leg_status, batch.leg_status[k])
+        assert bool(one.reachable) == bool(batch.reachable[k])
+        X = np.hstack([R[k], p[k][:, None]])
+        lean = solve.angles_or_none(X)
+        assert (lean is None) == (not batch.reachable[k])
+        if lean is not None:
+            np.testing.assert_array_equal(lean, one.angles)
+    assert 0 < batch.reachable.sum() < len(offs) - 6  # both kinds were exercised
+    # A ball-joint limit goes through the general path, which checks the joints.
+    bent = StewartGeometry.sprk()
+    bent.ball_joint_limit = 0.05
+    one = SinglePoseIk(bent)(R[1], p[1])
+    np.testing.assert_array_equal(one.leg_status, inverse_kinematics(bent, R[1], p[1]).leg_status)
 
 
 def test_unreachable_reasons():

@@ -1,6 +1,9 @@
 import math
 
 import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from dwellcam.analysis.kinematics import (
     StewartGeometry,
@@ -9,6 +12,7 @@ from dwellcam.analysis.kinematics import (
     pose_from_offsets,
 )
 from dwellcam.analysis.servo_model import (
+    ServoBank,
     ServoModelConfig,
     best_quantised_pan,
     quantise_angles,
@@ -61,3 +65,30 @@ def test_best_quantised_pan_lands_nearer_than_plain_rounding():
         best.append(error)
     assert max(best) < 7e-5 < max(plain)
     assert np.mean(best) < 0.8 * np.mean(plain)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    ticks=st.sampled_from(["XL320", "XM430"]),
+    quantise=st.booleans(),
+    dt=st.sampled_from([0.001, 0.005, 0.02]),
+)
+def test_servo_bank_is_exactly_the_reference_functions(seed, ticks, quantise, dt):
+    config = ServoModelConfig(ticks=ticks, quantise=quantise)
+    bank = ServoBank(config, MIRRORED, dt)
+    rng = np.random.default_rng(seed)
+    angles = rng.uniform(-1.0, 1.0, 6)
+    for _ in range(20):
+        goals = rng.uniform(-3.0, 3.0, 6)  # beyond the tick range too: clamping
+        new, readings = bank.step(angles, goals)
+        expected = servo_step(config, angles, goals, dt, MIRRORED)
+        np.testing.assert_array_equal(new, expected)
+        np.testing.assert_array_equal(readings, quantise_angles(config, expected, MIRRORED))
+        angles = new
+
+
+def test_servo_bank_refuses_non_finite_goals():
+    bank = ServoBank(ServoModelConfig(), MIRRORED, 0.001)
+    with pytest.raises(ValueError, match="finite"):
+        bank.step(np.zeros(6), np.array([0, 0, np.nan, 0, 0, 0]))
