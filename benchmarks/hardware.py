@@ -27,10 +27,12 @@ a step is
   - (time the sender called sendto for the step's first datagram),
 
 i.e. from the arrival of the newest datagram the frame reflects (loopback delivers within
-tens of microseconds) to the frame handed to the serial port; it includes waiting for the
-next socket poll, Drake's Simulator and real-time pacing, the clutch, guard and driver and
-the write. ``wire_latency_*`` measures to when the peer process read the frame from the pty
-instead (adds the pty and the peer's own wake-up). On the real link the 13 bytes then take
+tens of microseconds) to the frame handed to the serial port; it includes waking for the
+socket poll (`run_teleop` paces with diagrams/pacing.py's WakeOnDataPacer, which releases
+the next control tick when a datagram arrives instead of sleeping until it is due), Drake's
+Simulator, the clutch, guard and driver and the write. ``wire_latency_*`` measures to when
+the peer process read the frame from the pty instead (adds the pty and the peer's own
+wake-up). On the real link the 13 bytes then take
 13 x 10 bits / 57600 baud = 2.26 ms to cross the wire, which no software figure includes.
 A step whose change is not written before the next step is counted in
 ``latency_missed_steps``.
@@ -49,7 +51,8 @@ average: on shared cores the tails of every figure are the machine's.
 Baseline in the same run: the same processes with a plain Python loop instead of the
 Diagram (poll the socket every 1 ms, the same stream filter, packed clutch, guard logic,
 quantisation and frame scheduler from analysis/, write); the ratios diagram / direct isolate
-what Drake's Simulator, the systems and the real-time pacing cost.
+what Drake's Simulator, the systems and the real-time pacing cost (below 1 when waking on
+data saves more than the Diagram costs: the plain loop waits for its next 1 ms poll).
 """
 
 import math

@@ -6,8 +6,11 @@ command (the Diagram simply stops stepping), and the hardware ports are closed, 
 the platform first when the driver is configured so (`home_on_exit`); a further Ctrl-C
 while they close is held back until they are closed.
 
-Real time: with ``realtime_rate`` 1.0 Drake's Simulator paces the periodic events (the
-socket polls, the control ticks, the serial writes) on the wall clock. Before the run the
+Real time: with ``realtime_rate`` 1.0 the periodic events (the socket polls, the control
+ticks, the serial writes) are paced on the wall clock: by `WakeOnDataPacer`
+(diagrams/pacing.py) when the station receives dVRK datagrams, so that a datagram is polled
+as soon as it arrives rather than at the next 1 ms tick; otherwise by Drake's Simulator.
+Before the run the
 objects built so far are frozen out of the garbage collector (`gc.freeze`): its full passes
 over pydrake's many objects otherwise stall the loop for 20-40 ms."""
 
@@ -25,6 +28,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
 from dwellcam.analysis.dataset import DatasetWriter
+from dwellcam.diagrams.pacing import WakeOnDataPacer
 from dwellcam.diagrams.recorder import TrajectorySampler, camera_meta, ground_truth_bodies
 from dwellcam.diagrams.teleop import Scenario, SimulatedEndoscope, TeleopStation, build_teleop
 
@@ -97,11 +101,18 @@ def run_teleop(
             on_station(station, diagram)
         simulator = Simulator(diagram)
         simulator.set_target_realtime_rate(scenario.realtime_rate)
+        advance = simulator.AdvanceTo
         # Everything built so far lives as long as the run: keep it out of the garbage
         # collector's full passes (see the module docstring).
         gc.collect()
         gc.freeze()
         simulator.Initialize()
+        receiver = next((p for p in station.ports if hasattr(p, "wake_sockets")), None)
+        if receiver is not None and scenario.realtime_rate == 1.0:
+            pacer = WakeOnDataPacer(
+                simulator, sockets=receiver.wake_sockets(), period=scenario.control_period
+            )
+            advance = pacer.advance_to
         if meshcat is not None:
             meshcat.AddButton(STOP_BUTTON)
         if station.visualizer is not None and meshcat_html is not None:
@@ -116,7 +127,7 @@ def run_teleop(
         try:
             while context.get_time() < duration:
                 target = min(duration, context.get_time() + step)
-                simulator.AdvanceTo(target)
+                advance(target)
                 if recording is not None:
                     recording.sampler.sample(diagram, context)
                 if meshcat is not None and meshcat.GetButtonClicks(STOP_BUTTON) > 0:

@@ -229,6 +229,11 @@ class DvrkSocketMtm(LeafSystem):
                 return sock.getsockname()[:2]
         return None
 
+    def wake_sockets(self) -> list[socket.socket]:
+        """The open sockets, for a real-time loop that wakes when a datagram arrives
+        (diagrams/pacing.py); empty once closed."""
+        return [] if self._closed else [sock for _, sock in self._sockets]
+
     def close(self) -> None:
         """Closes the sockets (idempotent); later polls report a receive error."""
         for _, sock in self._sockets:
