@@ -7,6 +7,12 @@ warm-up and excluded. Figures are seconds per frame (median and min wall time, m
 of all threads) and ratios against the baseline measured in the same run: one colour image of
 one eye at full size. The machine's load average is reported: other processes inflate wall
 times.
+
+The renderer's floor is measured beside it (`floor_*`): one colour image of the same size
+from a bare SceneGraph with the same RenderEngineVtk, of an empty scene and of one Phong box
+filling the view. It is what any scene costs on this machine (clearing, rasterising every
+pixel once, reading the image back from llvmpipe and copying it out); the stereo goal of 5
+frames/s at 1080p needs two images in 200 ms, which the floor alone nearly spends.
 """
 
 from __future__ import annotations
@@ -75,6 +81,65 @@ def _time_frames(
             times.append(time.perf_counter() - start)
             cpu.append(_cpu_seconds() - start_cpu)
     return float(np.median(times)), float(np.min(times)), float(np.median(cpu))
+
+
+def _floor_frame_s(size: tuple[int, int], *, with_box: bool, frames: int = 6) -> float:
+    """Median s per colour image of a bare SceneGraph scene (see the module docstring)."""
+    from pydrake.geometry import (
+        Box,
+        ClippingRange,
+        ColorRenderCamera,
+        DepthRange,
+        DepthRenderCamera,
+        GeometryInstance,
+        MakeRenderEngineVtk,
+        PerceptionProperties,
+        RenderCameraCore,
+        RenderEngineVtkParams,
+        RenderLabel,
+        Rgba,
+        SceneGraph,
+    )
+    from pydrake.math import RigidTransform, RollPitchYaw
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.sensors import CameraInfo, RgbdSensor
+
+    builder = DiagramBuilder()
+    scene_graph = builder.AddSystem(SceneGraph())
+    scene_graph.AddRenderer("vtk", MakeRenderEngineVtk(RenderEngineVtkParams(backend="EGL")))
+    if with_box:
+        source = scene_graph.RegisterSource("floor")
+        box = scene_graph.RegisterAnchoredGeometry(
+            source, GeometryInstance(RigidTransform(), Box(1.0, 1.0, 0.01), "box")
+        )
+        properties = PerceptionProperties()
+        properties.AddProperty("label", "id", RenderLabel(1))
+        properties.AddProperty("phong", "diffuse", Rgba(0.8, 0.5, 0.5, 1.0))
+        scene_graph.AssignRole(source, box, properties)
+    core = RenderCameraCore(
+        "vtk", CameraInfo(*size, 0.5), ClippingRange(0.01, 10.0), RigidTransform()
+    )
+    sensor = builder.AddSystem(
+        RgbdSensor(
+            parent_id=scene_graph.world_frame_id(),
+            X_PB=RigidTransform(RollPitchYaw(np.pi, 0.0, 0.0), [0.0, 0.0, 0.5]),
+            color_camera=ColorRenderCamera(core, False),
+            depth_camera=DepthRenderCamera(core, DepthRange(0.02, 5.0)),
+        )
+    )
+    builder.Connect(scene_graph.get_query_output_port(), sensor.query_object_input_port())
+    diagram = builder.Build()
+    context = diagram.CreateDefaultContext()
+    sensor_context = sensor.GetMyContextFromRoot(context)
+    port = sensor.color_image_output_port()
+    port.Eval(sensor_context)  # warm-up
+    times = []
+    for _ in range(frames):
+        context.SetTime(context.get_time() + 0.01)  # invalidates the image: a real re-render
+        start = time.perf_counter()
+        port.Eval(sensor_context)
+        times.append(time.perf_counter() - start)
+    return float(np.median(times))
 
 
 def run(
@@ -155,6 +220,9 @@ def run(
         ):
             measure(key, camera, ports, renderer=renderer)
     measure("stereo_color_small", small, ["left_color", "right_color"])
+    results["floor_empty_full_s"] = _floor_frame_s(full_size, with_box=False)
+    results["floor_box_full_s"] = _floor_frame_s(full_size, with_box=True)
+    results["stereo_full_ratio_to_two_floor_boxes"] = stereo / (2 * results["floor_box_full_s"])
     results["stereo_full_fps"] = 1.0 / stereo
     results["stereo_full_fps_best"] = 1.0 / results["stereo_color_full_min_s"]
     results["stereo_small_fps"] = 1.0 / results["stereo_color_small_s"]

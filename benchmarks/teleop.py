@@ -52,5 +52,10 @@ def run(*, duration: float = 2.0, repeats: int = 5, render_frames: int = 8) -> d
     for key in ("stereo_full_fps", "stereo_full_fps_best", "stereo_small_fps"):
         results[key] = figures[key]
     results["stereo_full_ratio_to_mono_full"] = figures["stereo_color_full_ratio_to_mono_full"]
+    # The renderer's own floor on this machine (benchmarks/render.py): one 1080p image of an
+    # empty scene, of one Phong box; stereo at the floor would be 1 / (2 x the box).
+    results["floor_empty_full_ms"] = 1e3 * figures["floor_empty_full_s"]
+    results["floor_box_full_ms"] = 1e3 * figures["floor_box_full_s"]
+    results["stereo_full_fps_at_floor"] = 1.0 / (2 * figures["floor_box_full_s"])
     results["load_average_1min"] = figures["load_average_1min"]
     return results
