@@ -834,6 +834,7 @@ def rotation_to_rpy(R: np.ndarray) -> np.ndarray:
 
 
 def _rpy_of(R: list) -> list:
+    """`rotation_to_rpy` of a rotation given as nested lists (Python floats, for one pose)."""
     (r00, _, _), (r10, _, _), (r20, r21, r22) = R
     return [math.atan2(r21, r22), math.atan2(-r20, math.hypot(r00, r10)), math.atan2(r10, r00)]
 

@@ -10,9 +10,9 @@ Real time: with ``realtime_rate`` 1.0 the periodic events (the socket polls, the
 ticks, the serial writes) are paced on the wall clock: by `WakeOnDataPacer`
 (diagrams/pacing.py) when the station receives dVRK datagrams, so that a datagram is polled
 as soon as it arrives rather than at the next 1 ms tick; otherwise by Drake's Simulator.
-Before the run the
-objects built so far are frozen out of the garbage collector (`gc.freeze`): its full passes
-over pydrake's many objects otherwise stall the loop for 20-40 ms."""
+Before the run the objects built so far are frozen out of the garbage collector
+(`gc.freeze`): its full passes over pydrake's many objects otherwise stall the loop for
+20-40 ms."""
 
 import dataclasses
 import gc
