@@ -7,7 +7,8 @@
   `repeats` runs, with the best beside it (the machine's capability when other processes
   leave it alone: on a shared 2-core VM single runs vary by +-30 %).
 - render: steady-state stereo colour frames at 1920x1080 and at the tests' 384x216, against
-  one mono 1080p frame (benchmarks/render.py).
+  one mono 1080p frame, and the renderer's floor on this machine (one 1080p image of an
+  empty scene and of one flat box; benchmarks/render.py).
 """
 
 import time
