@@ -14,17 +14,15 @@ so a driver can open the slave device path as its serial port.
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
 import math
-import os
-import select
 import threading
 import time
 from collections.abc import Callable, Iterable
 
 from dwellcam.analysis import dynamixel_protocol as proto
 from dwellcam.analysis.dynamixel_ticks import ServoModel
+from dwellcam.analysis.pty_device import PtyDevice
 
 
 @dataclasses.dataclass
@@ -236,52 +234,22 @@ class PtyServoPeer:
     """
 
     def __init__(self, peer: DynamixelPeer):
-        import tty
-
         self.peer = peer
-        self._master, slave = os.openpty()
-        tty.setraw(slave)  # no echo or line editing before the driver configures it
-        self.device_path = os.ttyname(slave)
-        self._slave = slave  # kept open so the master never reads EIO between opens
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._run, name="dynamixel-peer", daemon=True)
+        self._device = PtyDevice(self._receive, name="dynamixel-peer")
+        self.device_path = self._device.device_path
         self.bytes_received = 0
 
     def __enter__(self) -> PtyServoPeer:
-        self._thread.start()
+        self._device.start()
         return self
 
     def __exit__(self, *exc) -> None:
-        self.stop()
+        self.close_master()
 
-    def _run(self) -> None:
-        while not self._stop.is_set():
-            try:
-                ready, _, _ = select.select([self._master], [], [], 0.01)
-            except (OSError, ValueError):
-                return
-            if not ready:
-                continue
-            try:
-                data = os.read(self._master, 4096)
-            except OSError:
-                time.sleep(0.005)
-                continue
-            self.bytes_received += len(data)
-            reply = self.peer.receive(data)
-            if reply:
-                with contextlib.suppress(OSError):
-                    os.write(self._master, reply)
+    def _receive(self, now: float, data: bytes) -> bytes:
+        self.bytes_received += len(data)
+        return self.peer.receive(data)
 
     def close_master(self) -> None:
         """Closes both pty ends: the device vanishes as if unplugged."""
-        self._stop.set()
-        self._thread.join(timeout=1.0)
-        for fd in (self._master, self._slave):
-            with contextlib.suppress(OSError):
-                os.close(fd)
-        self._master = self._slave = -1
-
-    def stop(self) -> None:
-        if self._master >= 0:
-            self.close_master()
+        self._device.close()

@@ -1,7 +1,7 @@
 """A stand-in for the SPRK's stock firmware on a pseudo-terminal (tests and benchmarks).
 
-`PtyFirmwarePeer` opens a pty pair; a driver opens `device_path` (the slave) as its serial
-port. A thread reads the master side as soon as bytes arrive, splits them into frames with
+`PtyFirmwarePeer` opens a pty (`pty_device.PtyDevice`); a driver opens `device_path` as its
+serial port. Every read of the master side is split into frames with
 `sprk_firmware.split_frames` and records, for every frame, its arrival time
 (time.monotonic), its decoded command and the read chunk it came in. Anything that is not a
 well-formed frame of the protocol's range (wrong first byte, a non-digit, a code outside
@@ -10,14 +10,10 @@ what we may send) is recorded in `violations`. `close_master()` makes the device
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
-import os
-import select
 import threading
-import time
-import tty
 
+from dwellcam.analysis.pty_device import PtyDevice
 from dwellcam.analysis.sprk_firmware import FirmwareCommand, decode_frame, split_frames
 
 
@@ -33,9 +29,8 @@ class ReceivedFrame:
 
 class PtyFirmwarePeer:
     def __init__(self):
-        self._master, self._slave = os.openpty()
-        tty.setraw(self._slave)
-        self.device_path = os.ttyname(self._slave)
+        self._device = PtyDevice(self._receive, name="sprk-firmware-peer")
+        self.device_path = self._device.device_path
         self.frames: list[ReceivedFrame] = []
         self.chunks: list[bytes] = []
         self.violations: list[str] = []
@@ -43,32 +38,17 @@ class PtyFirmwarePeer:
         """Reads that ended inside a frame (a frame not written in one piece)."""
         self._tail = b""
         self._lock = threading.Lock()
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._run, name="sprk-firmware-peer", daemon=True)
 
     def __enter__(self) -> PtyFirmwarePeer:
-        self._thread.start()
+        self._device.start()
         return self
 
     def __exit__(self, *exc) -> None:
         self.close_master()
 
-    def _run(self) -> None:
-        while not self._stop.is_set():
-            try:
-                ready, _, _ = select.select([self._master], [], [], 0.005)
-            except (OSError, ValueError):
-                return
-            if not ready:
-                continue
-            try:
-                data = os.read(self._master, 4096)
-            except OSError:
-                time.sleep(0.002)
-                continue
-            now = time.monotonic()
-            with self._lock:
-                self._take(now, data)
+    def _receive(self, now: float, data: bytes) -> None:
+        with self._lock:
+            self._take(now, data)
 
     def _take(self, now: float, data: bytes) -> None:
         chunk = len(self.chunks)
@@ -99,11 +79,4 @@ class PtyFirmwarePeer:
 
     def close_master(self) -> None:
         """Stops the reader and closes both pty ends: the device vanishes."""
-        self._stop.set()
-        if self._thread.is_alive():
-            self._thread.join(timeout=1.0)
-        for fd in (self._master, self._slave):
-            if fd >= 0:
-                with contextlib.suppress(OSError):
-                    os.close(fd)
-        self._master = self._slave = -1
+        self._device.close()

@@ -7,15 +7,13 @@ time.monotonic() (CLOCK_MONOTONIC, shared by the processes of one machine).
 """
 
 import math
-import os
-import select
 import socket
 import time
-import tty
 
 import numpy as np
 
 from dwellcam.analysis.dvrk_stream import make_button_datagram, make_pose_datagram
+from dwellcam.analysis.pty_device import PtyDevice
 
 
 def master_path(kind: str, params: dict, t: float) -> tuple[np.ndarray, int]:
@@ -92,19 +90,9 @@ def sender_main(pose_address, button_address, rate_hz, kind, params, duration, o
 def peer_main(path_out, stop, out):
     """Opens a pty, publishes the slave's path, time-stamps every read until told to stop;
     reports [(time, bytes), ...]."""
-    master, slave = os.openpty()
-    tty.setraw(slave)
-    path_out.put(os.ttyname(slave))
     chunks = []
-    while not stop.is_set():
-        ready, _, _ = select.select([master], [], [], 0.01)
-        if ready:
-            try:
-                data = os.read(master, 4096)
-            except OSError:
-                time.sleep(0.001)
-                continue
-            chunks.append((time.monotonic(), data))
+    device = PtyDevice(lambda now, data: chunks.append((now, data)), name="bench-peer")
+    path_out.put(device.start().device_path)
+    stop.wait()
+    device.close()
     out.put(chunks)
-    os.close(master)
-    os.close(slave)
