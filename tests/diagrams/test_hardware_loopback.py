@@ -686,10 +686,16 @@ def test_run_teleop_stop_button_homes_dynamixel_and_meshcat_shows_it(monkeypatch
     class ClickingSimulator(Simulator):
         """The browser's Stop click arrives between steps once the platform has followed
         the master (after 1 s; by 3 s at the latest, on a loaded machine), from this thread
-        (Meshcat's calls must come from the thread that made it)."""
+        (Meshcat's calls must come from the thread that made it). The real-time pacer
+        advances tick by tick, so the platform is looked at every 50 ms only."""
+
+        next_look = 0.0
 
         def AdvanceTo(self, t):
             status = super().AdvanceTo(t)
+            if t < self.next_look:
+                return status
+            self.next_look = t + 0.05
             station = seen["station"]
             context = station.diagram.GetMyContextFromRoot(self.get_context())
             X_BP = station.diagram.GetOutputPort("X_BP_measured").Eval(context)
