@@ -251,21 +251,28 @@ class DatasetWriter:
         os.replace(tmp, self.root / "index.json")
 
 
+def _read_header(path: Path, what: str) -> dict:
+    """A dataset JSON file (index or demonstration), refused unless it is our format and
+    version."""
+    try:
+        document = json.loads(path.read_text())
+    except json.JSONDecodeError as error:
+        raise DatasetError(f"{path}: corrupt JSON ({error})") from None
+    if not isinstance(document, dict) or document.get("format") != FORMAT:
+        raise DatasetError(f"{path}: not a dwellcam {what}")
+    if document.get("version") != VERSION:
+        raise DatasetError(
+            f"{path}: {what} format version {document.get('version')!r}, this dwellcam reads "
+            f"version {VERSION}"
+        )
+    return document
+
+
 def _index_names(root: Path) -> list[str]:
     path = root / "index.json"
     if not path.exists():
         raise DatasetError(f"{root}: no index.json (not a dwellcam dataset)")
-    try:
-        index = json.loads(path.read_text())
-    except json.JSONDecodeError as error:
-        raise DatasetError(f"{path}: corrupt JSON ({error})") from None
-    if index.get("format") != FORMAT:
-        raise DatasetError(f"{path}: not a dwellcam dataset index")
-    if index.get("version") != VERSION:
-        raise DatasetError(
-            f"{path}: dataset format version {index.get('version')!r}, this dwellcam reads "
-            f"version {VERSION}"
-        )
+    index = _read_header(path, "dataset index")
     names = index.get("demonstrations")
     if not isinstance(names, list) or not all(isinstance(n, str) for n in names):
         raise DatasetError(f"{path}: 'demonstrations' must be a list of folder names")
@@ -278,17 +285,7 @@ def load_demonstration(path: str | Path) -> Demonstration:
     meta_path = path / "demonstration.json"
     if not meta_path.exists():
         raise DatasetError(f"{path}: missing demonstration.json")
-    try:
-        meta = json.loads(meta_path.read_text())
-    except json.JSONDecodeError as error:
-        raise DatasetError(f"{meta_path}: corrupt JSON ({error})") from None
-    if meta.get("format") != FORMAT:
-        raise DatasetError(f"{meta_path}: not a dwellcam demonstration")
-    if meta.get("version") != VERSION:
-        raise DatasetError(
-            f"{meta_path}: format version {meta.get('version')!r}, this dwellcam reads "
-            f"version {VERSION}"
-        )
+    meta = _read_header(meta_path, "demonstration")
     files = meta.get("files")
     if not isinstance(files, dict) or "left.png" not in files or "trajectory.npz" not in files:
         raise DatasetError(f"{meta_path}: 'files' must list left.png and trajectory.npz")
