@@ -42,6 +42,7 @@ acceptance test runs the teleop Diagram itself.
 """
 
 import dataclasses
+import functools
 import math
 import typing
 
@@ -49,6 +50,9 @@ import numpy as np
 
 from dwellcam.analysis.camera_model import EndoscopeCamera
 from dwellcam.analysis.clutch import ClutchConfig, PackedClutch
+from dwellcam.analysis.config_fields import fail, int_range, number, value_range
+from dwellcam.analysis.config_fields import integers as _integers
+from dwellcam.analysis.config_fields import uniform as _uniform
 from dwellcam.analysis.guard import GuardConfig, WorkspaceGuardLogic
 from dwellcam.analysis.kinematics import StewartGeometry, rpy_to_rotation
 from dwellcam.analysis.mtm_script import MtmScript
@@ -58,44 +62,9 @@ SEGMENT_KINDS = ("dwell", "glance", "reach", "reclutch")
 VISITING_ORDERS = ("nearest", "random")
 
 
-def _fail(field: str, expected: str, value) -> typing.NoReturn:
-    raise ValueError(f"ExpertConfig: field '{field}' must be {expected}, got {value!r}")
-
-
-def _number(field: str, value, low: float, high: float) -> float:
-    if not (
-        isinstance(value, (int, float))
-        and not isinstance(value, bool)
-        and math.isfinite(value)
-        and low <= value <= high
-    ):
-        _fail(field, f"a number in [{low}, {high}]", value)
-    return float(value)
-
-
-def _range(field: str, value, low: float, high: float) -> list[float]:
-    try:
-        pair = [float(v) for v in value]
-    except (TypeError, ValueError):
-        pair = []
-    if (
-        len(pair) != 2
-        or not all(math.isfinite(v) for v in pair)
-        or not (low <= pair[0] <= pair[1] <= high)
-    ):
-        _fail(field, f"a range [low, high] with {low} <= low <= high <= {high}", value)
-    return pair
-
-
-def _int_range(field: str, value, low: int, high: int) -> list[int]:
-    if not (
-        isinstance(value, (list, tuple))
-        and len(value) == 2
-        and all(isinstance(v, int) and not isinstance(v, bool) for v in value)
-        and low <= value[0] <= value[1] <= high
-    ):
-        _fail(field, f"an integer range [low, high], {low} <= low <= high <= {high}", value)
-    return [int(value[0]), int(value[1])]
+_fail, _number, _range, _int_range = (
+    functools.partial(check, "ExpertConfig") for check in (fail, number, value_range, int_range)
+)
 
 
 @dataclasses.dataclass
@@ -325,16 +294,6 @@ class ExpertPlan:
 
 
 # ----------------------------------------------------------------------------- planning
-
-
-def _uniform(rng: np.random.Generator, pair) -> float:
-    return float(pair[0] + (pair[1] - pair[0]) * rng.uniform())
-
-
-def _integers(rng: np.random.Generator, pair) -> int:
-    return int(
-        pair[0] + min(math.floor((pair[1] - pair[0] + 1) * rng.uniform()), pair[1] - pair[0])
-    )
 
 
 def minimum_jerk(s: np.ndarray) -> np.ndarray:

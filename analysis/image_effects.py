@@ -23,34 +23,11 @@ import typing
 import cv2
 import numpy as np
 
+from dwellcam.analysis.config_fields import uniform as _uniform
+from dwellcam.analysis.config_fields import value_range as _range
+
 REFERENCE_WIDTH_PX = 1920
 """Image width that `ImageEffects.blur_sigma_px` is expressed at (the paper's 1080p)."""
-
-
-def _range(source: str, field: str, value, low: float, high: float) -> list[float]:
-    """A [low, high] pair inside [low, high] bounds, low <= high."""
-    try:
-        pair = [float(v) for v in value]
-    except (TypeError, ValueError):
-        pair = []
-    if (
-        len(pair) != 2
-        or not all(math.isfinite(v) for v in pair)
-        or pair[0] > pair[1]
-        or pair[0] < low
-        or pair[1] > high
-    ):
-        raise ValueError(
-            f"{source}: field '{field}' must be a range [low, high] with "
-            f"{low} <= low <= high <= {high}, got {value!r}"
-        )
-    return pair
-
-
-def _uniform(rng: np.random.Generator, pair: list[float]) -> float:
-    """A uniform draw from [low, high]; always consumes one number (streams stay aligned)."""
-    u = rng.uniform()
-    return float(pair[0] + (pair[1] - pair[0]) * u)
 
 
 @dataclasses.dataclass

@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from dwellcam.analysis.camera_model import EndoscopeCamera, plane_to_pixels
+from dwellcam.analysis.config_fields import fail as _fail
 from dwellcam.analysis.kinematics import StewartGeometry
 
 SHAPES = ("disc", "rectangle")
@@ -59,10 +60,6 @@ COLORS: dict[str, tuple[float, float, float]] = {
 SILICONE_RGB = (0.574, 0.350, 0.276)
 """Linear RGB base colour of the pinkish-beige matte silicone slab (renders as sRGB
 (222, 178, 160) under the nominal light, on average over the texture)."""
-
-
-def _fail(source: str, field: str, expected: str, value) -> None:
-    raise ValueError(f"{source}: field '{field}' must be {expected}, got {value!r}")
 
 
 def _positive(source: str, field: str, value) -> float:

@@ -48,6 +48,12 @@ import typing
 import numpy as np
 
 from dwellcam.analysis.camera_model import EndoscopeCamera, plane_to_pixels
+from dwellcam.analysis.config_fields import fail as _fail
+from dwellcam.analysis.config_fields import int_range as _int_range
+from dwellcam.analysis.config_fields import integers as _integers
+from dwellcam.analysis.config_fields import number as _number
+from dwellcam.analysis.config_fields import uniform as _uniform
+from dwellcam.analysis.config_fields import value_range as _range
 from dwellcam.analysis.guard import GuardConfig
 from dwellcam.analysis.image_effects import ImageEffectRanges, ImageEffects, sample_image_effects
 from dwellcam.analysis.kinematics import StewartGeometry
@@ -65,56 +71,6 @@ from dwellcam.analysis.scene import (
 
 EXPERIMENTS = (1, 2, 3)
 PRESETS = ("clean", "paper", "hard")
-
-
-def _fail(source: str, field: str, expected: str, value) -> typing.NoReturn:
-    raise ValueError(f"{source}: field '{field}' must be {expected}, got {value!r}")
-
-
-def _number(source: str, field: str, value, low: float, high: float) -> float:
-    if not (
-        isinstance(value, (int, float))
-        and not isinstance(value, bool)
-        and math.isfinite(value)
-        and low <= value <= high
-    ):
-        _fail(source, field, f"a number in [{low}, {high}]", value)
-    return float(value)
-
-
-def _range(source: str, field: str, value, low: float, high: float) -> list[float]:
-    try:
-        pair = [float(v) for v in value]
-    except (TypeError, ValueError):
-        pair = []
-    if (
-        len(pair) != 2
-        or not all(math.isfinite(v) for v in pair)
-        or not (low <= pair[0] <= pair[1] <= high)
-    ):
-        _fail(source, field, f"a range [low, high] with {low} <= low <= high <= {high}", value)
-    return pair
-
-
-def _int_range(source: str, field: str, value, low: int, high: int) -> list[int]:
-    if not (
-        isinstance(value, (list, tuple))
-        and len(value) == 2
-        and all(isinstance(v, int) and not isinstance(v, bool) for v in value)
-        and low <= value[0] <= value[1] <= high
-    ):
-        _fail(source, field, f"an integer range [low, high], {low} <= low <= high <= {high}", value)
-    return [int(value[0]), int(value[1])]
-
-
-def _uniform(rng: np.random.Generator, pair: list[float]) -> float:
-    """Uniform in [low, high]; always consumes one number."""
-    return float(pair[0] + (pair[1] - pair[0]) * rng.uniform())
-
-
-def _integers(rng: np.random.Generator, pair: list[int]) -> int:
-    """Uniform integer in [low, high] inclusive; always consumes one number."""
-    return int(pair[0] + math.floor((pair[1] - pair[0] + 1) * rng.uniform()))
 
 
 # ---------------------------------------------------------------------------- configuration
