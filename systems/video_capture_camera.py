@@ -126,6 +126,41 @@ class CameraStatus:
     def __deepcopy__(self, memo) -> "CameraStatus":
         return self
 
+    def opened_now(self, *, reopened: bool) -> "CameraStatus":
+        return dataclasses.replace(self, opened=True, reopens=self.reopens + int(reopened))
+
+    def open_failed(self, message: str, now: float) -> "CameraStatus":
+        return dataclasses.replace(
+            self,
+            opened=False,
+            open_failures=self.open_failures + 1,
+            last_error=message,
+            last_error_time=now,
+        )
+
+    def read_failed(self, message: str, now: float) -> "CameraStatus":
+        """The stream was lost or the file ended: closed, and the image is stale."""
+        return dataclasses.replace(
+            self,
+            opened=False,
+            stale=True,
+            read_failures=self.read_failures + 1,
+            last_error=message,
+            last_error_time=now,
+        )
+
+    def got_frames(
+        self, count: int, now: float, rgba: np.ndarray, *, stale: bool
+    ) -> "CameraStatus":
+        return dataclasses.replace(
+            self,
+            frames=self.frames + count,
+            stale=stale,
+            last_frame_time=now,
+            width_px=rgba.shape[1],
+            height_px=rgba.shape[0],
+        )
+
 
 @dataclasses.dataclass(frozen=True)
 class _Frame:
@@ -343,18 +378,12 @@ class VideoCaptureCamera(LeafSystem):
             self._log.log(
                 "open", logging.ERROR, f"VideoCaptureCamera: {message}; retry in {wait:.2g} s"
             )
-            return dataclasses.replace(
-                status,
-                opened=False,
-                open_failures=status.open_failures + 1,
-                last_error=message,
-                last_error_time=now,
-            )
+            return status.open_failed(message, now)
         self._capture = capture
         self._backoff.succeeded()
-        reopens = status.reopens + (1 if self._ever_opened else 0)
+        status = status.opened_now(reopened=self._ever_opened)
         self._ever_opened = True
-        return dataclasses.replace(status, opened=True, reopens=reopens)
+        return status
 
     def _split(self, rgba: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
         if not self._config.stereo_split:
@@ -379,14 +408,7 @@ class VideoCaptureCamera(LeafSystem):
             if ok:
                 rgba = cv2.cvtColor(image, cv2.COLOR_BGR2RGBA)
                 left, right = self._split(rgba)
-                status = dataclasses.replace(
-                    status,
-                    frames=status.frames + 1,
-                    stale=False,
-                    last_frame_time=now,
-                    width_px=rgba.shape[1],
-                    height_px=rgba.shape[0],
-                )
+                status = status.got_frames(1, now, rgba, stale=False)
                 frame = _Frame(left, right, status)
             else:
                 ended = os.path.isfile(self._config.source)
@@ -400,14 +422,7 @@ class VideoCaptureCamera(LeafSystem):
                 self._capture = None
                 self._backoff.failed(now)
                 self._ended = ended  # a finished file is not reopened
-                status = dataclasses.replace(
-                    status,
-                    opened=False,
-                    stale=True,
-                    read_failures=status.read_failures + 1,
-                    last_error=message,
-                    last_error_time=now,
-                )
+                status = status.read_failed(message, now)
         state.get_mutable_abstract_state(self._state_index).set_value(
             dataclasses.replace(frame, status=status)
         )
@@ -427,38 +442,16 @@ class VideoCaptureCamera(LeafSystem):
         status = frame.status
         for kind, message in events:
             if kind == "opened":
-                status = dataclasses.replace(
-                    status, opened=True, reopens=status.reopens + (1 if self._ever_opened else 0)
-                )
+                status = status.opened_now(reopened=self._ever_opened)
                 self._ever_opened = True
             elif kind == "open_failed":
-                status = dataclasses.replace(
-                    status,
-                    opened=False,
-                    open_failures=status.open_failures + 1,
-                    last_error=message,
-                    last_error_time=now,
-                )
+                status = status.open_failed(message, now)
             else:  # lost, ended
-                status = dataclasses.replace(
-                    status,
-                    opened=False,
-                    stale=True,
-                    read_failures=status.read_failures + 1,
-                    last_error=message,
-                    last_error_time=now,
-                )
+                status = status.read_failed(message, now)
         if rgba is not None:
             left, right = self._split(rgba)
             lost_since = bool(events) and events[-1][0] in ("lost", "ended")
-            status = dataclasses.replace(
-                status,
-                frames=status.frames + grabbed,
-                stale=lost_since,
-                last_frame_time=now,
-                width_px=rgba.shape[1],
-                height_px=rgba.shape[0],
-            )
+            status = status.got_frames(grabbed, now, rgba, stale=lost_since)
             frame = _Frame(left, right, status)
         state.get_mutable_abstract_state(self._state_index).set_value(
             dataclasses.replace(frame, status=status)
