@@ -834,9 +834,15 @@ def rotation_to_rpy(R: np.ndarray) -> np.ndarray:
 
 
 def _rpy_of(R: list) -> list:
-    """`rotation_to_rpy` of a rotation given as nested lists (Python floats, for one pose)."""
-    (r00, _, _), (r10, _, _), (r20, r21, r22) = R
-    return [math.atan2(r21, r22), math.atan2(-r20, math.hypot(r00, r10)), math.atan2(r10, r00)]
+    """`rotation_to_rpy` of a rotation given as nested lists (Python floats, for one pose).
+    At gimbal lock (pitch = +-90 deg) roll and yaw are not separable: all of it goes into
+    yaw."""
+    (r00, r01, _), (r10, r11, _), (r20, r21, r22) = R
+    cos_pitch = math.hypot(r00, r10)
+    pitch = math.atan2(-r20, cos_pitch)
+    if cos_pitch < 1e-12:
+        return [0.0, pitch, math.atan2(-r01, r11)]
+    return [math.atan2(r21, r22), pitch, math.atan2(r10, r00)]
 
 
 def offsets_from_pose(geometry: StewartGeometry, R_BP: np.ndarray, p_BP: np.ndarray) -> np.ndarray:

@@ -231,24 +231,6 @@ def split_frames(stream: bytes) -> tuple[list[bytes], bytes]:
 # ---------------------------------------------------------------------- pose mapping
 
 
-def rotation_to_rpy(R: np.ndarray) -> np.ndarray:
-    """(3, 3) rotation -> (3,) roll, pitch, yaw (rad) with R = Rz(yaw) Ry(pitch) Rx(roll),
-    Drake's RollPitchYaw convention (pitch in [-pi/2, pi/2])."""
-    R = np.asarray(R, dtype=float)
-    pitch = math.atan2(-R[2, 0], math.hypot(R[0, 0], R[1, 0]))
-    if math.hypot(R[0, 0], R[1, 0]) < 1e-12:  # gimbal lock: put everything into yaw
-        return np.array([0.0, pitch, math.atan2(-R[0, 1], R[1, 1])])
-    roll = math.atan2(R[2, 1], R[2, 2])
-    yaw = math.atan2(R[1, 0], R[0, 0])
-    return np.array([roll, pitch, yaw])
-
-
-def offsets_from_pose(geometry: StewartGeometry, R_BP: np.ndarray, p_BP: np.ndarray) -> np.ndarray:
-    """Absolute pose of P in B -> (6,) offsets from home [x, y, z m; Drake RPY rad]."""
-    p = np.asarray(p_BP, dtype=float) - np.array([0.0, 0.0, geometry.home_height])
-    return np.concatenate([p, rotation_to_rpy(R_BP)])
-
-
 def firmware_matrix(angles_deg) -> np.ndarray:
     """The firmware's matrix M for its (roll, pitch, yaw) parameters in degrees; anchors go
     to ``T + M re_i``. Not orthogonal for rotations about more than one axis."""

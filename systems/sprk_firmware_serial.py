@@ -39,7 +39,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem
 
-from dwellcam.analysis.kinematics import StewartGeometry, inverse_kinematics
+from dwellcam.analysis.kinematics import StewartGeometry, inverse_kinematics, offsets_from_pose
 from dwellcam.analysis.rate_limited_log import RateLimitedLog
 from dwellcam.analysis.reconnect import PORT_ERRORS, ExponentialBackoff
 from dwellcam.analysis.sprk_firmware import (
@@ -48,7 +48,6 @@ from dwellcam.analysis.sprk_firmware import (
     FirmwareModel,
     FrameScheduler,
     decode_frame,
-    offsets_from_pose,
     quantise_offsets,
 )
 

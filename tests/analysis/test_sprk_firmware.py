@@ -9,7 +9,14 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from dwellcam.analysis.kinematics import INCH, StewartGeometry, pose_from_offsets, rpy_to_rotation
+from dwellcam.analysis.kinematics import (
+    INCH,
+    StewartGeometry,
+    offsets_from_pose,
+    pose_from_offsets,
+    rotation_to_rpy,
+    rpy_to_rotation,
+)
 from dwellcam.analysis.sprk_firmware import (
     HOME_FRAME,
     FirmwareModel,
@@ -18,9 +25,7 @@ from dwellcam.analysis.sprk_firmware import (
     encode_codes,
     encode_pose_frame,
     firmware_matrix,
-    offsets_from_pose,
     quantise_offsets,
-    rotation_to_rpy,
     split_frames,
 )
 
