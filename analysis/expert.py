@@ -55,6 +55,7 @@ from dwellcam.analysis.config_fields import integers as _integers
 from dwellcam.analysis.config_fields import uniform as _uniform
 from dwellcam.analysis.guard import GuardConfig, WorkspaceGuardLogic
 from dwellcam.analysis.kinematics import StewartGeometry, rpy_to_rotation
+from dwellcam.analysis.minimum_jerk import MINIMUM_JERK_PEAK_SPEED, minimum_jerk
 from dwellcam.analysis.mtm_script import MtmScript
 from dwellcam.analysis.scene_generators import GeneratedScene
 
@@ -294,16 +295,6 @@ class ExpertPlan:
 
 
 # ----------------------------------------------------------------------------- planning
-
-
-def minimum_jerk(s: np.ndarray) -> np.ndarray:
-    """The minimum-jerk position profile 10 s^3 - 15 s^4 + 6 s^5 for s in [0, 1] (clipped)."""
-    s = np.clip(np.asarray(s, dtype=float), 0.0, 1.0)
-    return s**3 * (10.0 + s * (-15.0 + 6.0 * s))
-
-
-MINIMUM_JERK_PEAK_SPEED = 1.875
-"""Peak speed of a minimum-jerk stroke over distance / duration."""
 
 
 @dataclasses.dataclass

@@ -23,15 +23,7 @@ import math
 
 import numpy as np
 
-MINIMUM_JERK_PEAK_SPEED = 1.875
-"""Peak speed of a minimum-jerk move, as a multiple of distance / duration."""
-
-
-def minimum_jerk(s: np.ndarray | float) -> np.ndarray | float:
-    """10 s^3 - 15 s^4 + 6 s^5 for s clipped to [0, 1]: 0 -> 1 with zero end velocity and
-    acceleration."""
-    s = np.clip(s, 0.0, 1.0)
-    return s * s * s * (10.0 + s * (-15.0 + 6.0 * s))
+from dwellcam.analysis.minimum_jerk import MINIMUM_JERK_PEAK_SPEED, minimum_jerk
 
 
 def ray_plane_point(
