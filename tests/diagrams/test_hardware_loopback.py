@@ -22,7 +22,6 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
-import serial
 from pydrake.geometry import Meshcat
 from pydrake.systems.analysis import Simulator
 
@@ -82,27 +81,6 @@ def loopback_scenario(name: str, port: str, *, video: Path | None = None, meshca
         scenario.camera.source = str(video)
     scenario.visualization.meshcat = meshcat
     return scenario
-
-
-@pytest.fixture
-def write_log(monkeypatch):
-    """Every write() the platform driver makes: (time.monotonic(), bytes)."""
-    log = []
-    original = serial.serial_for_url
-
-    def recording(*args, **kwargs):
-        port = original(*args, **kwargs)
-        real_write = port.write
-
-        def write(data):
-            log.append((time.monotonic(), bytes(data)))
-            return real_write(data)
-
-        port.write = write
-        return port
-
-    monkeypatch.setattr(serial, "serial_for_url", recording)
-    return log
 
 
 class Dvrk:

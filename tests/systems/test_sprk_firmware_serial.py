@@ -6,7 +6,6 @@ import time
 
 import numpy as np
 import pytest
-import serial
 from pydrake.common.value import AbstractValue
 from pydrake.common.yaml import yaml_load_typed
 from pydrake.math import RigidTransform, RollPitchYaw
@@ -47,31 +46,6 @@ def pose(x_in=0.0, y_in=0.0, z_in=0.0, yaw_deg=0.0):
         RollPitchYaw(0, 0, math.radians(yaw_deg)),
         [x_in * INCH, y_in * INCH, HOME_HEIGHT + z_in * INCH],
     )
-
-
-@pytest.fixture
-def write_log(monkeypatch):
-    """Records every write() the driver makes: (driver clock, bytes)."""
-
-    class WriteLog(list):
-        clock = staticmethod(time.monotonic)
-
-    log = WriteLog()
-    original = serial.serial_for_url
-
-    def recording(*args, **kwargs):
-        port = original(*args, **kwargs)
-        real_write = port.write
-
-        def write(data):
-            log.append((log.clock(), bytes(data)))
-            return real_write(data)
-
-        port.write = write
-        return port
-
-    monkeypatch.setattr(serial, "serial_for_url", recording)
-    return log
 
 
 class WallClock:
