@@ -27,6 +27,7 @@ problem: a missing or corrupt (checksum) file, a wrong format version, arrays of
 lengths or shapes, non-finite poses.
 """
 
+import bisect
 import dataclasses
 import hashlib
 import json
@@ -238,7 +239,7 @@ class DatasetWriter:
         if not self.is_complete(name):
             raise DatasetError(f"{self.root / name}: not a complete demonstration")
         if name not in self._names:
-            self._names.append(name)
+            bisect.insort(self._names, name)
             self._write_index()
 
     def _write_index(self) -> None:
@@ -276,7 +277,9 @@ def _index_names(root: Path) -> list[str]:
     names = index.get("demonstrations")
     if not isinstance(names, list) or not all(isinstance(n, str) for n in names):
         raise DatasetError(f"{path}: 'demonstrations' must be a list of folder names")
-    return names
+    # Name order, whatever order parallel workers finished in: everything downstream (the
+    # protocol's seeded splits) sees the same dataset in the same order on every run.
+    return sorted(names)
 
 
 def load_demonstration(path: str | Path) -> Demonstration:

@@ -70,6 +70,20 @@ def test_round_trip(tmp_path):
     assert demo.plane_height_W == 0.07
 
 
+def test_demonstrations_are_in_name_order_whatever_order_they_finished_in(tmp_path):
+    # Parallel workers finish in any order; the seeded splits downstream need one order.
+    for name in ("exp1_s000002", "exp1_s000000", "exp1_s000001"):
+        write_one(tmp_path, name)
+    expected = ["exp1_s000000", "exp1_s000001", "exp1_s000002"]
+    assert open_dataset(tmp_path).names == expected
+    assert json.loads((tmp_path / "index.json").read_text())["demonstrations"] == expected
+    # An index written in completion order (before this rule) reads in name order too.
+    index = json.loads((tmp_path / "index.json").read_text())
+    index["demonstrations"] = ["exp1_s000001", "exp1_s000002", "exp1_s000000"]
+    (tmp_path / "index.json").write_text(json.dumps(index))
+    assert open_dataset(tmp_path).names == expected
+
+
 def test_edited_or_truncated_files_are_refused(tmp_path):
     write_one(tmp_path)
     npz = tmp_path / "d0" / "trajectory.npz"
