@@ -5,7 +5,18 @@ metres, already limited to the safe workspace upstream. A periodic unrestricted 
 (``poll_period``, default 1 ms) maps it to the firmware's frame (analysis/hardware/sprk_firmware.py:
 nearest 0.01 in / 1 deg, pitch and yaw sign-flipped, clamped to the protocol's range, never
 the wrapping code) and writes the frame in ONE write when it changed, at most
-``max_rate_hz`` (default 100 Hz), plus a keep-alive resend every ``keepalive_period``.
+``max_rate_hz`` (default 300 Hz), plus a keep-alive resend of the last frame
+``keepalive_period`` s after the last write (default 3 ms: a continuous stream).
+
+Keep-alives (``keepalive_thread``, default on): the update writes every frame it decides
+(home, a change, a forced resend) at once; the keep-alives go from the driver's own thread
+(analysis/hardware/keepalive_writer.py `KeepaliveWriter`), on a deadline ``keepalive_period``
+after the last write, so the stream does not wait for the Diagram's 1 ms poll grid nor for
+a Diagram tick that runs late. The thread only repeats the frame the update last wrote; the
+update folds its counts into the state. ``realtime_priority`` > 0 asks for SCHED_FIFO for
+that thread (a warning, and ``status.notice``, when not permitted). With
+``keepalive_thread: false`` the update writes the keep-alives itself on its polls (needed
+with a simulated clock; deterministic tests use it).
 
 Outputs:
 
@@ -48,6 +59,7 @@ from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem
 
 from dwellcam.analysis.common.config import Config, setting
+from dwellcam.analysis.hardware.keepalive_writer import KeepaliveWriter
 from dwellcam.analysis.hardware.rate_limited_log import RateLimitedLog
 from dwellcam.analysis.hardware.reconnect import (
     PORT_ERRORS,
@@ -88,6 +100,12 @@ class SprkFirmwareDriverConfig(Config):
     test_sprk_firmware_reader.py; README, "Residual risk of the stock firmware")."""
     keepalive_period: float = setting(0.003, low=0, unit="s")
     """s after the last frame before an unchanged one is resent; 0 disables."""
+    keepalive_thread: bool = True
+    """Keep-alives from the driver's own thread on their own deadline (see the module doc);
+    false: from the update's polls (required when ``clock`` is not a wall clock)."""
+    realtime_priority: int = setting(0, low=0, high=99)
+    """SCHED_FIFO priority for the keep-alive thread (Linux; needs CAP_SYS_NICE or an rtprio
+    limit, warns otherwise); 0: normal scheduling."""
     home_on_start: bool = True
     home_on_exit: bool = True
     write_timeout: float = setting(0.05, above=0, unit="s")
@@ -123,6 +141,8 @@ class SprkSerialStatus:
     last_frame: bytes = b""
     last_frame_time: float = math.nan
     """s, the driver's clock."""
+    notice: str = ""
+    """Why the requested real-time priority was not granted ("" otherwise)."""
     model_reachable: bool = True
     """False when the firmware model found no servo solution for the last frame."""
 
@@ -141,6 +161,8 @@ class _Told:
     scheduler: FrameScheduler
     ever_connected: bool = False
     """The port was open once (then the start's home frame went, or was not asked for)."""
+    thread_keepalives: int = 0
+    """The keep-alive thread's count already folded into ``status``."""
 
     def __deepcopy__(self, memo) -> "_Told":
         return self
@@ -167,13 +189,21 @@ class SprkFirmwareDriver(LeafSystem):
             self._config.reconnect_initial_delay, self._config.reconnect_max_delay
         )
         self._closed = False
+        self._threaded = self._config.keepalive_thread and self._config.keepalive_period > 0
+        self._writer = KeepaliveWriter(
+            keepalive_period=self._config.keepalive_period,
+            clock=clock,
+            realtime_priority=self._config.realtime_priority,
+            name="sprk-keepalive",
+        )
 
         R_home, p_home = self._geometry.home_pose
         home_angles = np.asarray(inverse_kinematics(self._geometry, R_home, p_home).angles)
         X_home = np.eye(4)
         X_home[:3, 3] = p_home
-        scheduler = FrameScheduler(
-            max_rate_hz=self._config.max_rate_hz, keepalive_period=self._config.keepalive_period
+        scheduler = FrameScheduler(  # with the thread, the update decides no keep-alive
+            max_rate_hz=self._config.max_rate_hz,
+            keepalive_period=0.0 if self._threaded else self._config.keepalive_period,
         )
         initial = _Told(X_home, home_angles, SprkSerialStatus(port=self._config.port), scheduler)
         self._state_index = self.DeclareAbstractState(AbstractValue.Make(initial))
@@ -208,7 +238,9 @@ class SprkFirmwareDriver(LeafSystem):
         return self._config
 
     def close(self) -> None:
-        """Homes the platform (``home_on_exit``) and closes the port; idempotent."""
+        """Stops the keep-alive thread, homes the platform (``home_on_exit``) and closes the
+        port; idempotent."""
+        self._writer.stop()
         if self._serial is not None and self._config.home_on_exit and not self._closed:
             try:
                 self._serial.write(HOME_FRAME)
@@ -224,6 +256,7 @@ class SprkFirmwareDriver(LeafSystem):
         self.close()
 
     def _disconnect(self) -> None:
+        self._writer.detach()
         if self._serial is not None:
             with contextlib.suppress(*PORT_ERRORS):
                 self._serial.close()
@@ -259,6 +292,9 @@ class SprkFirmwareDriver(LeafSystem):
             )
             return dataclasses.replace(told, status=status)
         self._backoff.succeeded()
+        self._writer.attach(self._serial)
+        if self._threaded:
+            self._writer.start()
         scheduler = told.scheduler
         if told.ever_connected:
             scheduler = scheduler.forced()
@@ -277,6 +313,8 @@ class SprkFirmwareDriver(LeafSystem):
             return EventStatus.DidNothing()
         now = self._clock()
         told = before
+        if self._threaded and self._serial is not None:
+            told = self._fold_thread(now, told)
         if self._serial is None and self._backoff.ready(now):
             told = self._connect(now, told)
         frame, kind, quantised = None, None, None
@@ -319,30 +357,58 @@ class SprkFirmwareDriver(LeafSystem):
             )
             return None, dataclasses.replace(told, status=status)
 
+    def _fold_thread(self, now: float, told: _Told) -> "_Told":
+        """The keep-alive thread's writes, failure and notice since the last update, into the
+        state (a failed keep-alive is a failed write: disconnect and retry)."""
+        counts = self._writer.counts()
+        new = counts.keepalive_frames - told.thread_keepalives
+        if not new and counts.notice == told.status.notice and not counts.error:
+            return told
+        if counts.notice != told.status.notice:
+            self._log.log("priority", logging.WARNING, f"SprkFirmwareDriver: {counts.notice}")
+        status = told.status
+        home = status.last_frame == HOME_FRAME
+        status = dataclasses.replace(
+            status,
+            frames_written=status.frames_written + new,
+            pose_frames=status.pose_frames + new * (not home),
+            home_frames=status.home_frames + new * home,
+            keepalive_frames=status.keepalive_frames + new,
+            last_frame_time=counts.last_write_time if new else status.last_frame_time,
+            notice=counts.notice,
+        )
+        told = dataclasses.replace(told, status=status, thread_keepalives=counts.keepalive_frames)
+        return self._write_failed(now, counts.error, told) if counts.error else told
+
+    def _write_failed(self, now: float, error, told: _Told) -> "_Told":
+        self._disconnect()
+        wait = self._backoff.failed(now)
+        message = f"write to {self._config.port!r} failed: {error}"
+        self._log.log(
+            "write", logging.ERROR, f"SprkFirmwareDriver: {message}; retry in {wait:.2g} s"
+        )
+        status = told.status
+        return dataclasses.replace(
+            told,
+            scheduler=told.scheduler.forced(),
+            thread_keepalives=self._writer.counts().keepalive_frames,
+            status=dataclasses.replace(
+                status,
+                connected=False,
+                write_errors=status.write_errors + 1,
+                last_error=message,
+                last_error_time=now,
+            ),
+        )
+
     def _write(self, now, frame, kind, quantised, told: _Told) -> "_Told":
         status = told.status
         try:
-            written = self._serial.write(frame)  # one write per frame
+            written = self._writer.write(frame, now)  # one write per frame
             if written != len(frame):
                 raise serial.SerialException(f"wrote {written} of {len(frame)} bytes")
         except PORT_ERRORS as error:
-            self._disconnect()
-            wait = self._backoff.failed(now)
-            message = f"write to {self._config.port!r} failed: {error}"
-            self._log.log(
-                "write", logging.ERROR, f"SprkFirmwareDriver: {message}; retry in {wait:.2g} s"
-            )
-            return dataclasses.replace(
-                told,
-                scheduler=told.scheduler.forced(),
-                status=dataclasses.replace(
-                    status,
-                    connected=False,
-                    write_errors=status.write_errors + 1,
-                    last_error=message,
-                    last_error_time=now,
-                ),
-            )
+            return self._write_failed(now, error, told)
         scheduler = told.scheduler.sent(now, frame, kind)
         command = decode_frame(frame)
         if frame == told.status.last_frame:

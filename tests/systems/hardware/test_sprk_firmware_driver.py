@@ -6,6 +6,7 @@ import time
 
 import numpy as np
 import pytest
+import serial
 from pydrake.common.value import AbstractValue
 from pydrake.common.yaml import yaml_load_typed
 from pydrake.math import RigidTransform, RollPitchYaw
@@ -67,6 +68,9 @@ def build(command, peer_path, *, sim_clock=True, **config):
     # continuous stream, come from tests/analysis/hardware/test_sprk_firmware_reader.py).
     config.setdefault("max_rate_hz", 100.0)
     config.setdefault("keepalive_period", 1.0)
+    # The poll's own mechanics (keep-alives on the poll, on the driver's clock); the shipped
+    # keep-alive thread is tested below and in tests/analysis/hardware/test_keepalive_writer.py.
+    config.setdefault("keepalive_thread", False)
     clock = SimClock() if sim_clock else WallClock()
     builder = DiagramBuilder()
     source = builder.AddSystem(CommandSource(command))
@@ -299,7 +303,10 @@ def test_a_poll_that_writes_nothing_leaves_the_state_and_its_dependents_alone():
     clock = SimClock()
     driver = builder.AddSystem(
         SprkFirmwareDriver(
-            config=SprkFirmwareDriverConfig(port="loop://", keepalive_period=0.0), clock=clock
+            config=SprkFirmwareDriverConfig(
+                port="loop://", keepalive_period=0.0, keepalive_thread=False
+            ),
+            clock=clock,
         )
     )
     reader = builder.AddSystem(PoseReader())
@@ -330,3 +337,109 @@ def test_a_poll_that_writes_nothing_leaves_the_state_and_its_dependents_alone():
 
 def driver_status(driver, context):
     return driver.GetOutputPort("status").Eval(driver.GetMyContextFromRoot(context))
+
+
+class FakeClock:
+    """A clock the test sets (read by the driver's update and its keep-alive thread)."""
+
+    now = 0.0
+
+    def __call__(self) -> float:
+        return self.now
+
+
+def threaded_driver(port="loop://"):
+    """The shipped keep-alive thread (3 ms after the last write) on a clock the test sets;
+    the rate limit at 1 kHz, so the pose frame can follow home before a keep-alive is due."""
+    clock = FakeClock()
+    builder = DiagramBuilder()
+    source = builder.AddSystem(CommandSource(lambda t: pose(0.1)))
+    config = SprkFirmwareDriverConfig(port=port, max_rate_hz=1000.0)
+    assert config.keepalive_thread and config.keepalive_period == 0.003
+    driver = builder.AddSystem(SprkFirmwareDriver(config=config, clock=clock))
+    builder.Connect(source.get_output_port(), driver.GetInputPort("X_BP_commanded"))
+    return driver, Simulator(builder.Build()), clock
+
+
+def test_the_keepalive_thread_repeats_the_last_frame_and_the_state_counts_it(write_log):
+    driver, simulator, clock = threaded_driver()
+    try:
+        simulator.AdvanceTo(0.002)  # home at clock 0 (the pose frame waits for its slot)
+        clock.now = 0.001
+        simulator.AdvanceTo(0.004)  # the pose frame, at clock 0.001
+        context = simulator.get_context()
+        assert [data for _, data in write_log] == [HOME_FRAME, b"a060505515151"]
+        clock.now = 0.0039  # not yet due: the thread writes nothing
+        simulator.AdvanceTo(0.006)
+        assert len(write_log) == 2
+        clock.now = 0.004  # due: the thread (not a poll: none runs now) resends the frame
+        assert wait_for(lambda: len(write_log) == 3)
+        clock.now = 0.0065  # the next one is due 3 ms after that write, at 0.007
+        simulator.AdvanceTo(0.008)
+        status = driver_status(driver, context)
+        assert status.keepalive_frames == 1 and status.frames_written == 3
+        assert status.pose_frames == 2 and status.last_frame_time == 0.004
+        assert [data for _, data in write_log] == [HOME_FRAME] + [b"a060505515151"] * 2
+    finally:
+        driver.close()
+    assert write_log[-1][1] == HOME_FRAME  # home on exit, after the thread stopped
+
+
+def test_a_failed_keepalive_write_is_a_failed_write(monkeypatch):
+    ports = []
+    original = serial.serial_for_url
+
+    def failing_port(*args, **kwargs):
+        port = original(*args, **kwargs)
+        real_write = port.write
+
+        def write(data):
+            if port.fail:
+                raise serial.SerialException("device reports readiness to read but no data")
+            return real_write(data)
+
+        port.fail, port.write = False, write
+        ports.append(port)
+        return port
+
+    monkeypatch.setattr(serial, "serial_for_url", failing_port)
+    driver, simulator, clock = threaded_driver()
+    try:
+        simulator.AdvanceTo(0.002)  # home, at clock 0
+        ports[0].fail = True
+        clock.now = 0.003  # the thread's keep-alive of home fails
+        assert wait_for(lambda: driver._writer.counts().error)
+        simulator.AdvanceTo(0.003)
+        status = driver_status(driver, simulator.get_context())
+        assert not status.connected and status.write_errors == 1
+        assert "keep-alive" in status.last_error
+        clock.now = 1.0  # past the back-off: reconnected, the frame resent at once
+        simulator.AdvanceTo(0.004)
+        status = driver_status(driver, simulator.get_context())
+        assert status.connected and status.reconnects == 1 and len(ports) == 2
+    finally:
+        driver.close()
+
+
+def test_a_refused_realtime_priority_is_a_notice_not_a_failure(monkeypatch):
+    import os
+
+    def refuse(*args):
+        raise PermissionError(1, "Operation not permitted")
+
+    monkeypatch.setattr(os, "sched_setscheduler", refuse)
+    clock = FakeClock()
+    config = SprkFirmwareDriverConfig(port="loop://", realtime_priority=50)
+    builder = DiagramBuilder()
+    source = builder.AddSystem(CommandSource(lambda t: pose(0.1)))
+    driver = builder.AddSystem(SprkFirmwareDriver(config=config, clock=clock))
+    builder.Connect(source.get_output_port(), driver.GetInputPort("X_BP_commanded"))
+    simulator = Simulator(builder.Build())
+    try:
+        simulator.AdvanceTo(0.002)
+        assert wait_for(lambda: driver._writer.counts().notice)
+        simulator.AdvanceTo(0.003)
+        status = driver_status(driver, simulator.get_context())
+        assert "SCHED_FIFO priority 50 refused" in status.notice and status.connected
+    finally:
+        driver.close()
