@@ -18,7 +18,8 @@ Latency (the figure with the < 2 ms goal). The master rests, then steps, every
 quantisation boundary on either side (0.02 mm beyond it, with the clutch's scale and
 180 deg turn applied), so the WorkspaceGuard's first speed-limited step already changes the
 frame: the frame can reflect the step as soon as the datagram is polled. Between steps the
-platform comes to rest, so the 100 Hz rate limiter is idle when a step comes. Each step's
+platform comes to rest, so the driver's rate limiter (``max_rate_hz``, 300 Hz in the
+scenario) has a slot free when a step comes (keep-alives do not take slots). Each step's
 datagram leaves at a random phase (uniform over 1 ms) of the Diagram's 1 ms poll grid, as
 streams of different sessions would. The latency of
 a step is
@@ -38,12 +39,22 @@ wake-up). On the real link the 13 bytes then take
 A step whose change is not written before the next step is counted in
 ``latency_missed_steps``.
 
-Missed frames (goal 0). For ``sustained_duration`` (60 s by default) at 1 kHz input the
+Missed frames (goal 0). The scenario's driver streams the frame continuously: changes at
+most ``max_rate_hz`` = 300 per second, and the last frame again ``keepalive_period`` = 3 ms
+after any write (the driver's keep-alive thread), so a frame is due in every slot of
+P = 1 / 300 s = 3.33 ms. For ``sustained_duration`` (60 s by default) at 1 kHz input the
 platform target runs round a circle about home (radius 8 mm, 0.049 m/s: just below the
-guard's speed limit, and at least one 0.01 in code on some axis in any 7.5 ms, the rate
-limiter's shortest interval), so a changed frame is due in every 10 ms slot of the
-driver's 100 Hz rate limit. A missed frame is a slot without one: every gap between
-consecutive frames written counts round(gap / 10 ms) - 1 (a frame 5 ms or more late counts).
+guard's speed limit; a new 0.01 in code on some axis about every 5 ms), so the stream mixes
+changes and keep-alives. ``missed_frames_sustained_1khz`` counts the slots without a frame:
+over the pose frames written (the driver's write() returned) between 0.5 s after the
+stimulus starts and its end, every gap between consecutive frames counts round(gap / P) - 1,
+i.e. a gap of 1.5 P = 5.0 ms or more counts 1, of 2.5 P = 8.3 ms or more 2, and so on. Any
+slot counts, a late keep-alive as much as a late change (the firmware would hold its last
+pose through it, but the goal is 0). ``sustained_frame_interval_*`` are the gaps' p50 / min
+/ max. ``sustained_gc_*`` are the Python garbage collector's passes in the Diagram's process
+during the stimulus (all generations; the full ones; the longest pause), to tell its stalls
+from the machine's. When this process may use SCHED_FIFO, the run is repeated with the
+driver's ``realtime_priority`` 50 (``*_fifo``: informative, the shipped scenario keeps 0).
 
 The machine's own scheduling noise is measured in the same run
 (``machine_sleep_1ms_overshoot_p99_ms``: how late a 1 ms sleep wakes, p99) with the load
@@ -65,8 +76,10 @@ what Drake's Simulator, the systems and the real-time pacing cost (below 1 when 
 data saves more than the Diagram costs: the plain loop waits for its next 1 ms poll).
 """
 
+import gc
 import math
 import multiprocessing
+import threading
 import os
 import socket
 import time
@@ -232,12 +245,35 @@ def _stream_time(rate_hz: float, duration: float) -> float:
 # ------------------------------------------------------------------------ the runs
 
 
-def _diagram_run(rate_hz, kind, duration, *, step_period=0.06) -> dict:
+class _GcPauses:
+    """The garbage collector's passes while active: (start, seconds, generation)."""
+
+    def __init__(self):
+        self.passes: list[tuple[float, float, int]] = []
+        self._start = 0.0
+
+    def _callback(self, phase, info) -> None:
+        now = time.monotonic()
+        if phase == "start":
+            self._start = now
+        else:
+            self.passes.append((self._start, now - self._start, info["generation"]))
+
+    def __enter__(self) -> "_GcPauses":
+        gc.callbacks.append(self._callback)
+        return self
+
+    def __exit__(self, *exc) -> None:
+        gc.callbacks.remove(self._callback)
+
+
+def _diagram_run(rate_hz, kind, duration, *, step_period=0.06, realtime_priority=0) -> dict:
     """One run of `run_teleop` against the sender and the pty peer."""
     from dwellcam.diagrams.station_run import run_teleop
 
     peer, path, chunk_queue, stop = _start_peer()
     scenario = loopback_scenario(path)
+    scenario.platform.realtime_priority = realtime_priority
     params = stimulus_params(scenario, kind, step_period=step_period)
     sender, address_queue, sent_queue = _start_sender(rate_hz, kind, params, duration)
 
@@ -246,7 +282,7 @@ def _diagram_run(rate_hz, kind, duration, *, step_period=0.06) -> dict:
         address_queue.put(mtm.pose_address)
 
     cpu = time.process_time()
-    with _WriteRecorder() as recorder:
+    with _WriteRecorder() as recorder, _GcPauses() as gc_pauses:
         result = run_teleop(
             scenario,
             meshcat=None,
@@ -267,6 +303,7 @@ def _diagram_run(rate_hz, kind, duration, *, step_period=0.06) -> dict:
         "realtime_rate": result.simulated_time / result.wall_time,
         "cpu_fraction": cpu / result.wall_time,
         "scenario": scenario,
+        "gc": gc_pauses.passes,
     }
 
 
@@ -410,11 +447,13 @@ def step_latencies(steps: list[float], frames, step_period: float) -> tuple[np.n
 
 
 def missed_slots(times: np.ndarray, period: float) -> int:
-    """Slots of the rate limit without a frame: sum over gaps of round(gap / period) - 1."""
+    """Slots of a stream of one frame per `period` without a frame: the sum over the gaps
+    between consecutive `times` of round(gap / period) - 1, halves rounded up (a gap of
+    1.5 periods or more counts 1, of 2.5 or more 2, ...)."""
     if len(times) < 2:
         return 0
     gaps = np.diff(times)
-    return int(np.maximum(np.rint(gaps / period) - 1, 0).sum())
+    return int(np.maximum(np.floor(gaps / period + 0.5) - 1, 0).sum())
 
 
 def outside_box(frames, half_range) -> int:
@@ -441,6 +480,42 @@ def sleep_overshoot_p99_ms(duration: float = 2.0) -> float:
     return float(np.percentile(late, 99) * 1e3)
 
 
+def sustained_figures(run_) -> dict:
+    """The stream's figures of a sustained run (see the module docstring)."""
+    period = 1.0 / run_["scenario"].platform.max_rate_hz
+    sent = run_["sent"]
+    start, end = sent["start"] + 0.5, sent["end"]
+    times = np.array([t for t, f in run_["frames"] if f != HOME_FRAME and start <= t <= end])
+    figures = {
+        "sustained_duration_s": float(sent["end"] - sent["start"]),
+        "sustained_datagrams": sent["datagrams"],
+        "sustained_frames_per_s": len(times) / max(end - start, 1e-9),
+        "missed_frames_sustained_1khz": missed_slots(times, period),
+    }
+    if len(times) > 2:
+        gaps = np.diff(times) * 1e3
+        figures["sustained_frame_interval_p50_ms"] = float(np.percentile(gaps, 50))
+        figures["sustained_frame_interval_min_ms"] = float(gaps.min())
+        figures["sustained_frame_interval_max_ms"] = float(gaps.max())
+    passes = [(s, d, g) for s, d, g in run_["gc"] if sent["start"] <= s <= end]
+    figures["sustained_gc_collections"] = len(passes)
+    figures["sustained_gc_full_collections"] = sum(1 for _, _, g in passes if g == 2)
+    figures["sustained_gc_pause_max_ms"] = max((d for _, d, _ in passes), default=0.0) * 1e3
+    return figures
+
+
+def fifo_permitted() -> bool:
+    """Whether a thread of this process may switch itself to SCHED_FIFO (tried in a
+    throwaway thread)."""
+    from dwellcam.analysis.hardware.keepalive_writer import request_fifo
+
+    refusal = []
+    probe = threading.Thread(target=lambda: refusal.append(request_fifo(1)))
+    probe.start()
+    probe.join()
+    return refusal == [""]
+
+
 def _percentiles(latencies: np.ndarray, prefix: str, suffix: str) -> dict:
     if latencies.size == 0:
         values = (math.nan, math.nan, math.nan)
@@ -461,6 +536,7 @@ def run(
     step_period: float = 0.06,
     baseline: bool = True,
     dynamixel: bool = True,
+    fifo: bool = True,
     quick: bool = False,
 ) -> dict:
     """The figures (see the module docstring). ``quick`` shortens every run to a few seconds
@@ -492,28 +568,17 @@ def run(
                     figures[f"latency_{p}_ms_{suffix}"] / summary[f"direct_latency_{p}_ms_{suffix}"]
                 )
     run_ = _diagram_run(1000.0, "circle", sustained_duration)
-    scenario = run_["scenario"]
-    period = 1.0 / scenario.platform.max_rate_hz
-    sent = run_["sent"]
-    times = np.array(
-        [
-            t
-            for t, f in run_["frames"]
-            if f != HOME_FRAME and sent["start"] + 0.5 <= t <= sent["end"]
-        ]
+    figures.update(sustained_figures(run_))
+    figures["sustained_frames_outside_box"] = outside_box(
+        run_["frames"], run_["scenario"].guard.half_range
     )
-    figures["sustained_duration_s"] = float(sent["end"] - sent["start"])
-    figures["sustained_datagrams"] = sent["datagrams"]
-    figures["sustained_frames_per_s"] = len(times) / max(sent["end"] - sent["start"] - 0.5, 1e-9)
-    figures["missed_frames_sustained_1khz"] = missed_slots(times, period)
-    if len(times) > 2:
-        gaps = np.diff(times) * 1e3
-        figures["sustained_frame_interval_p50_ms"] = float(np.percentile(gaps, 50))
-        figures["sustained_frame_interval_min_ms"] = float(gaps.min())
-        figures["sustained_frame_interval_max_ms"] = float(gaps.max())
-    figures["sustained_frames_outside_box"] = outside_box(run_["frames"], scenario.guard.half_range)
     figures["sustained_realtime_rate"] = run_["realtime_rate"]
     figures["sustained_cpu_fraction"] = run_["cpu_fraction"]
+    if fifo and fifo_permitted():
+        run_ = _diagram_run(1000.0, "circle", sustained_duration, realtime_priority=50)
+        stream = sustained_figures(run_)
+        for name in ("missed_frames_sustained_1khz", "sustained_frame_interval_max_ms"):
+            figures[f"{name}_fifo"] = stream[name]
     if dynamixel:
         figures.update(_dynamixel_figures(latency_duration, sustained_duration, step_period))
     figures["load_average_1min_end"] = os.getloadavg()[0]

@@ -46,6 +46,7 @@ import contextlib
 import dataclasses
 import logging
 import math
+import select
 import threading
 import time
 from collections.abc import Callable
@@ -72,6 +73,7 @@ from dwellcam.analysis.hardware.dynamixel import (
     ticks_per_cycle,
     usb_latency_timer_ms,
 )
+from dwellcam.analysis.hardware.keepalive_writer import request_fifo
 from dwellcam.analysis.hardware.rate_limited_log import RateLimitedLog
 from dwellcam.analysis.hardware.reconnect import (
     PORT_ERRORS,
@@ -123,6 +125,10 @@ class DynamixelDriverConfig(Config):
     """ms: the USB adapter's latency timer; 0 reads it from sysfs (else the SDK's 16)."""
     bus_thread: bool = True
     """Run the bus in a worker thread (a slow reply never stalls the Diagram)."""
+    realtime_priority: int = setting(0, low=0, high=99)
+    """SCHED_FIFO priority for the bus thread (Linux; needs CAP_SYS_NICE or an rtprio limit,
+    else a warning and ``status.notice``); 0: normal scheduling. The SDK's reads poll the
+    port until the reply or the read timeout, so keep it below any other real-time work."""
     torque_on_start: bool = True
     home_on_exit: bool = True
     """In `close()`, ramp to the home pose's goals and wait (``home_timeout`` after the ramp)
@@ -178,6 +184,8 @@ class DynamixelStatus:
     last_error_time: float = math.nan
     last_measurement_time: float = math.nan
     """s, driver clock: the last successful sync read."""
+    notice: str = ""
+    """Why the requested real-time priority was not granted ("" otherwise)."""
 
     def __deepcopy__(self, memo) -> "DynamixelStatus":
         return self
@@ -220,6 +228,27 @@ class _TimedPortHandler(sdk.PortHandler):
             latency_timer_ms=self.latency_timer_ms,
             servos=6,
         )
+
+    def readPort(self, length):  # (the SDK's name)
+        """The SDK's read, but waiting for the reply instead of spinning on it. The SDK opens
+        the port with timeout=0 and its rxPacket calls readPort in a loop until the reply is
+        whole or isPacketTimeout (ROBOTIS-GIT/DynamixelSDK @2ded684dff05
+        python/src/dynamixel_sdk/port_handler.py: readPort, Serial(timeout=0), getCurrentTime
+        in ms; protocol2_packet_handler.py: rxPacket's `while True` loop): a busy poll that
+        holds a core and, in Python, takes the GIL from the Diagram's thread for up to a switch
+        interval (5 ms) at a time. Here an empty read waits (select, the GIL released) until a
+        byte arrives or the packet timeout ends, then reads what came."""
+        data = self.ser.read(length)
+        if data or length <= 0:
+            return data
+        remaining_ms = self.packet_start_time + self.packet_timeout - self.getCurrentTime()
+        if remaining_ms > 0:
+            try:
+                select.select([self.ser.fileno()], [], [], remaining_ms / 1000.0)
+            except (OSError, ValueError, AttributeError):  # no file descriptor to wait on
+                return data
+            data = self.ser.read(length)
+        return data
 
 
 class _ServoBus:
@@ -279,6 +308,10 @@ class _ServoBus:
             self._thread.start()
 
     def _run(self) -> None:
+        notice = request_fifo(self._config.realtime_priority)
+        if notice:
+            self._log.log("priority", logging.WARNING, f"DynamixelDriver: {notice}")
+            self._set(notice=notice)
         period = self._config.period
         next_time = time.monotonic()
         while not self._stop.is_set():

@@ -389,3 +389,31 @@ def test_config_yaml_and_validation():
         DynamixelDriverConfig(ids=[1, 1, 2, 3, 4, 5]).validate()
     with pytest.raises(ValueError, match="model"):
         DynamixelDriverConfig(model="AX12").validate()
+
+
+def test_an_empty_read_waits_for_the_reply_instead_of_spinning():
+    """The SDK calls readPort in a loop until the reply or the packet timeout; ours waits in
+    select (the GIL released) instead of returning at once, so the loop does not spin."""
+    import os
+
+    master, slave = os.openpty()
+    port = dynamixel_driver._TimedPortHandler(os.ttyname(slave))
+    try:
+        assert port.openPort()
+        reads = []
+        real_read = port.ser.read
+        port.ser.read = lambda n: reads.append(n) or real_read(n)
+        port.setPacketTimeoutMillis(30.0)
+        assert port.readPort(11) == b""  # nothing came within the packet timeout
+        assert len(reads) == 2  # one read, one wait, one read: no spin
+        os.write(master, b"\xff\xff\xfd")
+        assert port.readPort(11) == b"\xff\xff\xfd"  # what came, at once
+        port.setPacketTimeoutMillis(30.0)
+        port.isPacketTimeout()
+        port.packet_timeout = 0  # timed out: no wait at all
+        reads.clear()
+        assert port.readPort(11) == b"" and len(reads) == 1
+    finally:
+        port.closePort()
+        os.close(master)
+        os.close(slave)
