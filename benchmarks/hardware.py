@@ -79,9 +79,9 @@ data saves more than the Diagram costs: the plain loop waits for its next 1 ms p
 import gc
 import math
 import multiprocessing
-import threading
 import os
 import socket
+import threading
 import time
 from pathlib import Path
 

@@ -29,6 +29,8 @@ import threading
 import time
 from collections.abc import Callable
 
+from dwellcam.analysis.hardware.reconnect import PORT_ERRORS
+
 
 def request_fifo(priority: int) -> str:
     """Asks for SCHED_FIFO at `priority` for the calling thread (Linux: scheduling is per
@@ -136,7 +138,7 @@ class KeepaliveWriter:
                 written = self._port.write(self._frame)
                 if written != len(self._frame):
                     raise OSError(f"wrote {written} of {len(self._frame)} bytes")
-            except Exception as error:  # noqa: BLE001 - reported to the caller, never raised
+            except PORT_ERRORS as error:  # reported to the caller, never raised
                 self._counts = dataclasses.replace(self._counts, error=f"keep-alive: {error}")
                 return False
             self._counts = dataclasses.replace(
