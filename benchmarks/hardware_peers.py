@@ -16,6 +16,9 @@ import numpy as np
 from dwellcam.analysis.testing.dvrk_socket_datagrams import make_bridge_datagram
 from dwellcam.analysis.testing.pty_device import PtyDevice
 
+QUIET = 0.2
+"""s without a read before the peer stops reading."""
+
 
 def master_path(kind: str, params: dict, t: float) -> tuple[np.ndarray, int]:
     """The master translation (m, in Mw) at t s after the stimulus starts, and a level that
@@ -107,5 +110,9 @@ def peer_main(path_out, stop, out):
     device = PtyDevice(lambda now, data: chunks.append((now, data)), name="bench-peer")
     path_out.put(device.start().device_path)
     stop.wait()
+    # Until the pty has been quiet for QUIET s: on a loaded machine the last writes (the home
+    # frame on exit) can still be on their way to this process's reader.
+    while time.monotonic() - (chunks[-1][0] if chunks else -math.inf) < QUIET:
+        time.sleep(QUIET / 4)
     device.close()
     out.put(chunks)
