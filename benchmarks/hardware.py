@@ -65,7 +65,8 @@ The direct Dynamixel path (hardware_dynamixel.yaml: our IK and six XL-320s, the 
 ``dynamixel_latency_*`` from the step's sendto to the first sync write of changed goals as
 the peer received it (so it includes the driver's bus thread, whose cycle is the scenario's
 10 ms ``period``, and the pty), ``dynamixel_missed_cycles_sustained`` the bus cycles without
-a sync write over the circle (round(gap / period) - 1 per gap), and
+a sync write over the circle (`missed_slots` with the bus period: a gap of 15 ms or more
+counts 1), and
 ``dynamixel_goals_outside_box`` the goals whose FK lies outside the guard's box (+ 0.3 mm of
 tick quantisation).
 

@@ -91,6 +91,12 @@ def loopback_scenario(name: str, port: str, *, video: Path | None = None, meshca
     scenario.mtm.sender_hosts = ["127.0.0.1"]
     scenario.mtm.moving_frame = ARM
     scenario.platform.port = port
+    if hasattr(scenario.platform, "write_timeout"):
+        # The firmware's 300 Hz keep-alive stream runs on the wall clock; the pty's reader
+        # (a thread of this process; a real adapter drains 5760 bytes/s at 57600 baud) can
+        # fall seconds behind on a loaded machine, and a full pty is not the fault tested.
+        # A vanished device still fails at once (EIO).
+        scenario.platform.write_timeout = 5.0
     if video is None:
         scenario.camera = None
     else:
@@ -311,7 +317,9 @@ def test_fixture_and_generated_datagrams_drive_firmware_frames(write_log):
             assert rig.status("mtm").watchdog_trips == 0
         finally:
             rig.close()
-        assert wait_for(lambda: len(peer.snapshot()[0]) == status.frames_written + 1)
+        # Every write reached the peer (the keep-alive thread may have written after `status`).
+        assert len(write_log) >= status.frames_written + 1
+        assert wait_for(lambda: len(peer.snapshot()[0]) == len(write_log))
         frames, _, violations = peer.snapshot()
     assert violations == [] and peer.split_frames == 0
     # Home on start and on exit; one write per frame, and the wire is exactly the writes.
