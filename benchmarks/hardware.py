@@ -136,6 +136,11 @@ def loopback_scenario(pty_path: str, scenario_file: Path | None = None):
     scenario.mtm.pose_address = "127.0.0.1:0"
     scenario.mtm.sender_hosts = ["127.0.0.1"]
     scenario.platform.port = pty_path
+    if hasattr(scenario.platform, "write_timeout"):
+        # A pty has no baud rate to drain it: when the peer process is starved (a loaded
+        # machine) its 4 KB fill in about a second of the 300 Hz stream and a write times out
+        # part-written, which would end the run. A real adapter drains 5760 bytes/s.
+        scenario.platform.write_timeout = 5.0
     scenario.camera = None
     scenario.visualization.enable_meshcat_creation = False
     return scenario
@@ -295,8 +300,14 @@ def _diagram_run(rate_hz, kind, duration, *, step_period=0.06, realtime_priority
     sender.join(timeout=10)
     chunks = _stop_peer(peer, chunk_queue, stop)
     wire = _frames(chunks)
-    if [f for _, f in wire] != [f for _, f in recorder.writes]:
-        raise RuntimeError("hardware bench: the pty peer did not read exactly the writes")
+    read, written = [f for _, f in wire], [f for _, f in recorder.writes]
+    if read != written:
+        pairs = enumerate(zip(read, written, strict=False))
+        first = next((i for i, (a, b) in pairs if a != b), None)
+        raise RuntimeError(
+            f"hardware bench: the pty peer read {len(read)} frames, the driver wrote "
+            f"{len(written)}; first difference at frame {first}"
+        )
     return {
         "sent": sent,
         "frames": recorder.writes,
