@@ -71,6 +71,9 @@ def build(command, peer_path, *, sim_clock=True, **config):
     # The poll's own mechanics (keep-alives on the poll, on the driver's clock); the shipped
     # keep-alive thread is tested below and in tests/analysis/hardware/test_keepalive_writer.py.
     config.setdefault("keepalive_thread", False)
+    # The pty's reader is a thread of this process: on a loaded machine it can fall seconds
+    # behind, and a full pty is not a fault these tests are about (a vanished one fails at once).
+    config.setdefault("write_timeout", 5.0)
     clock = SimClock() if sim_clock else WallClock()
     builder = DiagramBuilder()
     source = builder.AddSystem(CommandSource(command))
