@@ -50,6 +50,10 @@ def test_teleop_command_on_hardware_stops_on_sigint_and_homes(tmp_path):
         scenario.mtm.pose_address = f"127.0.0.1:{pose_port}"
         scenario.mtm.sender_hosts = ["127.0.0.1"]
         scenario.platform.port = peer.device_path
+        # A loaded machine stalls this sender and the pty's reader (a thread here) for longer
+        # than the shipped 50 ms watchdog and 50 ms write timeout; neither is tested here.
+        scenario.mtm.watchdog_timeout = scenario.mtm.pedal_timeout = 1.0
+        scenario.platform.write_timeout = 5.0
         scenario.camera = None
         path = tmp_path / "rig.yaml"
         path.write_text(yaml_dump_typed(scenario))
