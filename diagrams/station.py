@@ -202,8 +202,9 @@ def _wire(scenario: StationScenario, parts: StationParts, front: Front) -> Stati
 
 
 def _add_console_view(scenario: StationScenario, parts: StationParts) -> None:
-    """The ConsoleView on the camera's view-sized images (else its own), the platform's
-    pose, the front's status ports and, when asked, its overlay."""
+    """The ConsoleView on the camera's view renderer (posed by the platform), else its
+    view-sized images (else its own), the platform's pose, the front's status ports and,
+    when asked, its overlay."""
     config, camera, builder = scenario.console, parts.camera, parts.builder
     overlay = parts.console_overlay if config.annotate else None
     view = parts.port_system(
@@ -215,16 +216,20 @@ def _add_console_view(scenario: StationScenario, parts: StationParts) -> None:
             status_names=tuple(parts.console_status),
             overlay=overlay.camera if overlay is not None else None,
             real_time=scenario.simulator.target_realtime_rate > 0,
+            renderer=camera.view_renderer,
         ),
     )
-    eyes = camera.view_outputs or {
-        eye: camera.outputs[f"color_image_{eye}"]
-        for eye in ("left", "right")
-        if f"color_image_{eye}" in camera.outputs
-    }
-    builder.Connect(eyes["left"], view.GetInputPort("color_image"))
-    if config.stereo and "right" in eyes:
-        builder.Connect(eyes["right"], view.GetInputPort("color_image_right"))
+    if camera.view_renderer is not None:
+        builder.Connect(parts.platform.servo_angles_measured, view.GetInputPort("servo_angles"))
+    else:
+        eyes = camera.view_outputs or {
+            eye: camera.outputs[f"color_image_{eye}"]
+            for eye in ("left", "right")
+            if f"color_image_{eye}" in camera.outputs
+        }
+        builder.Connect(eyes["left"], view.GetInputPort("color_image"))
+        if config.stereo and "right" in eyes:
+            builder.Connect(eyes["right"], view.GetInputPort("color_image_right"))
     builder.Connect(parts.platform.X_BP_measured, view.GetInputPort("X_BP_measured"))
     for name, port in parts.console_status.items():
         builder.Connect(port, view.GetInputPort(name))

@@ -13,9 +13,10 @@ same ports, so nothing else changes when a simulated part is swapped for a hardw
 A hardware port system is appended to `StationParts.ports`, which the station closes.
 
 With a console (the browser's endoscope view, analysis/streaming), the simulated endoscope
-gets a camera of its own at the view's size (rendered only when the view needs a frame;
-cheaper than rendering the full size and shrinking it: benchmarks/console.py), and the
-Meshcat master takes its keys from the console page.
+gets a camera of its own at the view's size (cheaper than rendering the full size and
+shrinking it: benchmarks/console.py), by default in a renderer process of its own posed from
+the platform (diagrams/console_renderer.py), else in the Diagram (rendered only when the
+view needs a frame); the Meshcat master takes its keys from the console page.
 """
 
 import dataclasses
@@ -31,8 +32,10 @@ from dwellcam.analysis.camera.camera_model import EndoscopeCamera
 from dwellcam.analysis.demonstrations.mtm_script import MtmScript
 from dwellcam.analysis.demonstrations.rosbag_mtm import read_mtm_bag
 from dwellcam.analysis.platform.kinematics import StewartGeometry
+from dwellcam.analysis.streaming.render_process import RenderProcess
 from dwellcam.analysis.streaming.server import FrameServer
 from dwellcam.analysis.twin.scene import PhantomScene
+from dwellcam.diagrams.console_renderer import start_view_renderer
 from dwellcam.diagrams.scenario import (
     CAMERAS,
     MTM_SOURCES,
@@ -98,8 +101,11 @@ class CameraPorts:
     """color_image_left, color_image_right, label_image_left, camera_stale, camera_status
     (those there)."""
     view_outputs: dict[str, OutputPort] = dataclasses.field(default_factory=dict)
-    """Eye -> colour image at the console view's size (simulated, with a console); empty:
-    the console shrinks `outputs`' images."""
+    """Eye -> colour image at the console view's size (simulated, with a console rendering
+    in the simulator's thread); empty: the console shrinks `outputs`' images."""
+    view_renderer: RenderProcess | None = None
+    """The console view's renderer process (simulated, with a console's `render_process`):
+    the console hands it the platform's pose instead of reading images."""
 
     @property
     def X_WC(self) -> dict[str, np.ndarray]:
@@ -305,9 +311,20 @@ def _add_simulated_endoscope(config: SimulatedEndoscope, parts: StationParts) ->
     )
     outputs = {f"color_image_{eye}": endoscope.color_output(eye) for eye in endoscope.sensors}
     outputs["label_image_left"] = endoscope.label_output("left")
-    view_outputs = {}
-    if parts.console is not None:
-        console = parts.console.config
+    view_outputs, view_renderer = {}, None
+    console = parts.console.config if parts.console is not None else None
+    if console is not None and console.render_process:
+        view_renderer = start_view_renderer(
+            scene=parts.scene,
+            geometry=parts.geometry,
+            camera=camera.with_size(*console.view_size),
+            renderer=config.renderer,
+            mounting=config.mounting,
+            eyes=("left", "right") if console.stereo else ("left",),
+            max_rate=console.frame_rate,
+        )
+        parts.ports.append(view_renderer)  # closed with the station
+    elif console is not None:
         view = add_stereo_endoscope(
             parts.builder,
             twin.scene_graph,
@@ -326,7 +343,13 @@ def _add_simulated_endoscope(config: SimulatedEndoscope, parts: StationParts) ->
         parts.plane_height_W,
         warn_nominal=not config.mounting.is_nominal,
     )
-    return CameraPorts(camera=camera, model=model, outputs=outputs, view_outputs=view_outputs)
+    return CameraPorts(
+        camera=camera,
+        model=model,
+        outputs=outputs,
+        view_outputs=view_outputs,
+        view_renderer=view_renderer,
+    )
 
 
 @CAMERAS.adder(VideoCaptureCamera)

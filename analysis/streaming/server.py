@@ -74,7 +74,17 @@ class ConsoleConfig(Config):
     view_size: list[int] = setting([640, 360], length=2, low=16, high=4096, unit="px")
     """px (width, height) of each eye in the view."""
     frame_rate: float = setting(15.0, above=0, high=60, unit="Hz")
-    """Frames per second of simulated time the view is sent (rendered only while watched)."""
+    """Frames per second the view is sent (rendered only while watched): of wall time when a
+    simulated endoscope's view renders in its own process (`render_process`, at most this
+    rate: the renderer takes the newest pose whenever it is free), else of simulated time."""
+    render_process: bool = True
+    """A simulated endoscope's view rendered in a process of its own from the platform pose
+    (a core of its own; the control loop pays nothing for it), else in the simulator's
+    thread under `render_budget`."""
+    pose_rate: float = setting(60.0, above=0, high=1000, unit="Hz")
+    """How often (simulated time, only while watched) a station hands the platform's pose to
+    the view's renderer process: a key press reaches the next render at most 1 / pose_rate
+    s late (a few floats each time: no render)."""
     stereo: bool = False
     """Both eyes side by side (the right one when the camera has one)."""
     jpeg_quality: int = setting(80, low=10, high=100)

@@ -1,5 +1,6 @@
-"""A station with the browser console, without a browser: its own view-sized camera, frames
-with the Diagram's status, the console's Stop button, and a recorded generated scene."""
+"""A station with the browser console, without a browser: its own view-sized camera (in a
+renderer process of its own, or in the Diagram), frames with the Diagram's status, the
+console's Stop button, and a recorded generated scene."""
 
 import json
 import socket
@@ -13,6 +14,7 @@ import pytest
 from dwellcam.analysis.camera.camera_model import EndoscopeCamera
 from dwellcam.analysis.demonstrations.dataset import open_dataset
 from dwellcam.analysis.streaming.frames import decode_jpeg
+from dwellcam.analysis.streaming.render_process import RenderProcess
 from dwellcam.analysis.streaming.server import ConsoleConfig, FrameServer
 from dwellcam.diagrams.scenario import (
     ExperimentScene,
@@ -60,7 +62,7 @@ class Page:
 
 
 def test_the_view_has_its_own_small_camera_and_frames_carry_the_status():
-    scenario = scripted()
+    scenario = scripted(render_process=False)
     server = FrameServer(config=scenario.console)
     station = build_teleop(scenario, console=server)
     view = station.diagram.GetSubsystemByName("view_left")
@@ -77,6 +79,47 @@ def test_the_view_has_its_own_small_camera_and_frames_carry_the_status():
     assert page.infos[-1]["pan_mm"][0] < -1.0
     with pytest.raises(ConnectionRefusedError):  # closed with the station
         socket.create_connection(("127.0.0.1", server.port), timeout=5)
+
+
+class PannedInConsole(RunObserver):
+    """Keeps the console's first frame; ends the run once the console has sent a frame whose
+    platform has panned 1 mm in -x since."""
+
+    def __init__(self, console: FrameServer):
+        self.console = console
+        self.first = None
+
+    def stepped(self, context) -> bool:
+        frame = self.console.frame
+        if frame is not None and self.first is None:
+            self.first = frame
+        return frame is not None and frame.info["pan_mm"][0] < self.first.info["pan_mm"][0] - 1
+
+
+def test_the_view_renders_in_its_own_process_from_the_platform_pose():
+    """The default: the Diagram has no view camera, it hands the platform's pose to the
+    renderer process, whose frames show the pan (with their status) and differ from the
+    first; the process ends with the station."""
+    scenario = scripted()
+    scenario.simulator.target_realtime_rate = 1.0  # as teleop runs
+    server = FrameServer(config=scenario.console)
+    station = build_teleop(scenario, console=server)
+    systems = {system.get_name() for system in station.diagram.GetSystems()}
+    assert "view_left" not in systems and "console_view" in systems
+    (renderer,) = [port for port in station.ports if isinstance(port, RenderProcess)]
+    assert renderer.wait_ready(timeout=120)  # built and warmed up before the run starts
+    with server._changed:  # a page watching
+        server._watchers += 1
+    observer = PannedInConsole(server)
+    result = run_station(station, scenario, meshcat=None, duration=600.0, observers=[observer])
+    assert result.stopped_by == "done"
+    frame = server.frame
+    assert {"t", "pan_mm", "camera_pedal", "engaged", "limited"} <= set(frame.info)
+    assert frame.info["engaged"]
+    view = decode_jpeg(frame.jpeg)
+    assert view.shape == (54, 96, 3)
+    assert np.abs(view.astype(int) - decode_jpeg(observer.first.jpeg).astype(int)).max() > 30
+    assert not renderer.alive  # ended with the station
 
 
 def test_the_console_stop_button_ends_the_run():
