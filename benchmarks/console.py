@@ -10,8 +10,10 @@
   while the trials ran, and the loop's real-time factor meanwhile (simulated seconds of the
   frames per wall second). The path measured: key event -> POST -> held keys -> the master's
   next poll (50 Hz) -> clutch -> guard -> IK -> the simulated servos' response (first order,
-  0.2 s) -> the next view frame (15 Hz) -> render -> JPEG -> the page's request -> decode ->
-  canvas.
+  0.2 s) -> the next pose handed to the view's renderer process (60 Hz of simulated time)
+  -> its render (at most 15 frames/s) -> JPEG -> the page's request -> decode -> canvas;
+  `stage_*` split it (STAGES). With `--baseline DIR` each run alternates with the
+  baseline's (`*_baseline`, `*_ratio_to_baseline`).
 - the view's render: one 640x360 colour image from a camera of that size (what the console
   does), against rendering the full 1920x1080 eye and shrinking it (the alternative), and
   the JPEG encoding of one view frame; each the median of `render_frames` frames.
@@ -19,6 +21,7 @@
 
 import os
 import statistics
+import sys
 import time
 
 import numpy as np
@@ -27,9 +30,17 @@ from dwellcam.analysis.camera.camera_model import EndoscopeCamera
 from dwellcam.analysis.streaming.frames import encode_jpeg, fit_to_size
 from dwellcam.analysis.testing.browser import TeleopProcess, launch_chromium, missing_browser
 from dwellcam.benchmarks import render
+from dwellcam.benchmarks.baseline import baseline_python, run_probe
 from dwellcam.diagrams.twin import build_scene_preview
 
 GOALS = {"view_fps": ">= 10", "key_to_image_ms_median": "<= 150"}
+STAGES = ("key_to_moved_pose", "pose_to_view_image", "image_to_page", "page_to_drawn")
+"""The key-to-image latency split at the first changed frame (medians over the trials, ms):
+the key event to the Diagram's first pose that moved (the POST, the master's poll, the
+clutch, IK, the servos' first motion, the next pose handed to the view), that pose to its
+view image (waiting for the renderer, the render, fitting, overlay), the image to the
+page's receipt of it (JPEG, the long poll's answer), and to its drawing (decode, canvas);
+from wall clocks stamped in the frame's info and on the page (one machine, one clock)."""
 VIEW_SIZE = (640, 360)
 WAIT_MS = 120_000
 """ms: the safety net of every wait in the page."""
@@ -39,13 +50,14 @@ _PROBE = """
   const c = window.dwellcamConsole, view = document.getElementById("view");
   const context = view.getContext("2d", { willReadFrequently: true });
   const pixels = () => context.getImageData(0, 0, view.width, view.height).data;
-  const probe = window.__probe = { latencies: [], frames: [], pending: null };
+  const probe = window.__probe = { latencies: [], stages: [], frames: [], pending: null };
   document.addEventListener("keydown", (event) => {
     if (event.code.startsWith("Arrow") && !event.repeat) {
       probe.pending = { t0: event.timeStamp, reference: pixels() };
     }
   }, true);
-  c.listeners.push((index, info, now) => {
+  const epoch = (ms) => (performance.timeOrigin + ms) / 1e3;  // s, as Python's time.time()
+  c.listeners.push((index, info, now, received) => {
     probe.frames.push([now, info.t, info.pan_mm[0]]);
     const pending = probe.pending;
     if (pending === null) return;
@@ -53,6 +65,8 @@ _PROBE = """
     for (let i = 0; i < data.length; i += 4) {
       if (data[i] !== pending.reference[i] || data[i + 1] !== pending.reference[i + 1]) {
         probe.latencies.push(now - pending.t0);
+        probe.stages.push([epoch(pending.t0), info.wall_pose ?? NaN, info.wall_shown ?? NaN,
+                           epoch(received), epoch(now)]);
         probe.pending = null;
         return;
       }
@@ -98,7 +112,10 @@ def _key_to_image(*, trials: int, meshcat: bool) -> dict:
                     page.keyboard.up(key)
                     page.keyboard.up("Space")
                 wall = time.perf_counter() - start
-                probe = page.evaluate("({l: window.__probe.latencies, f: window.__probe.frames})")
+                probe = page.evaluate(
+                    "({l: window.__probe.latencies, f: window.__probe.frames,"
+                    " s: window.__probe.stages})"
+                )
                 page.click("#stop")
                 page.wait_for_function("window.dwellcamConsole.ended !== null", timeout=WAIT_MS)
             finally:
@@ -107,13 +124,18 @@ def _key_to_image(*, trials: int, meshcat: bool) -> dict:
     latencies, frames = np.array(probe["l"]), np.array(probe["f"])
     drawn = frames[frames[:, 0] >= frames[-1, 0] - 1e3 * wall]
     span_s = (drawn[-1, 0] - drawn[0, 0]) / 1e3
-    return {
+    results = {
         "key_to_image_ms_median": float(np.median(latencies)),
         "key_to_image_ms_p95": float(np.percentile(latencies, 95)),
         "view_fps": (len(drawn) - 1) / span_s,
         "loop_realtime_factor_while_viewed": (drawn[-1, 1] - drawn[0, 1]) / span_s,
         "trials": len(latencies),
     }
+    stages = np.diff(np.array(probe["s"], dtype=float), axis=1) * 1e3  # ms between stamps
+    for column, name in enumerate(STAGES):
+        if np.isfinite(stages[:, column]).all():
+            results[f"stage_{name}_ms_median"] = float(np.median(stages[:, column]))
+    return results
 
 
 def _render_costs(*, frames: int) -> dict:
@@ -146,15 +168,45 @@ def _render_costs(*, frames: int) -> dict:
     return results
 
 
-def run(*, trials: int = 20, render_frames: int = 8) -> dict:
+_PROBE_KEY_TO_IMAGE = """
+import json, sys
+from dwellcam.benchmarks import console
+arguments = json.loads(sys.argv[1])
+print(json.dumps(console._key_to_image(**arguments)))
+"""
+"""The key-to-image trials in a fresh process (this checkout's or the baseline's)."""
+
+COMPARED = ("key_to_image_ms_median", "key_to_image_ms_p95", "view_fps")
+
+
+def run(*, trials: int = 20, render_frames: int = 8, baseline: str | None = None) -> dict:
+    """The figures (module docstring); with `baseline` (a checkout with its own .venv,
+    benchmarks/baseline.py) each key-to-image run alternates with the baseline's (``*_baseline``
+    and this checkout's ratio to it: < 1 is faster for latencies, > 1 faster for frame rates)."""
     reason = missing_browser()
     if reason is not None:
         raise RuntimeError(f"dwellcam bench console needs a browser: {reason}")
-    results = _key_to_image(trials=trials, meshcat=True)
-    alone = _key_to_image(trials=trials, meshcat=False)
-    for key in ("key_to_image_ms_median", "key_to_image_ms_p95", "view_fps"):
-        results[f"{key}_view_only"] = alone[key]
-    results["loop_realtime_factor_view_only"] = alone["loop_realtime_factor_while_viewed"]
+    python = baseline_python(baseline) if baseline else None
+    results = {}
+    for meshcat, suffix in ((True, ""), (False, "_view_only")):
+        sides = [("", None)] if python is None else [("", sys.executable), ("_baseline", python)]
+        if meshcat:
+            sides.reverse()  # alternate the order: neither side always runs first
+        for side, interpreter in sides:
+            if interpreter is None:
+                figures = _key_to_image(trials=trials, meshcat=meshcat)
+            else:
+                arguments = {"trials": trials, "meshcat": meshcat}
+                figures = run_probe(_PROBE_KEY_TO_IMAGE, arguments, python=interpreter)
+            if not meshcat:
+                figures["loop_realtime_factor"] = figures.pop("loop_realtime_factor_while_viewed")
+                figures.pop("trials")
+            results.update({f"{key}{suffix}{side}": value for key, value in figures.items()})
+        if python is not None:
+            for key in COMPARED:
+                results[f"{key}{suffix}_ratio_to_baseline"] = (
+                    results[f"{key}{suffix}"] / results[f"{key}{suffix}_baseline"]
+                )
     results.update(_render_costs(frames=render_frames))
     results["load_average_1min"] = os.getloadavg()[0]
     return results

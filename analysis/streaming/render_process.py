@@ -11,9 +11,10 @@ floats: `submit` never waits).
   has not started on (the newest wins: a view lagging behind is worse than skipped frames).
 - The child, a `multiprocessing` "spawn" process (a fresh interpreter: no state forked from
   the parent's threads, renderer or sockets), calls `factory(**factory_kwargs)` once for a
-  `render(vector) -> list of (H, W, 3) uint8 images`, then renders the newest request at
+  `render(vector) -> list of (H, W, 3) uint8 images`, then answers the newest request at
   most `max_rate` times per wall second; a request equal to the last one rendered reuses its
-  images (a platform at rest costs no render, and its frames are identical).
+  images (a platform at rest costs no render, and its frames are identical), and a moved
+  one waits only for the last render to be 1 / max_rate s old (not for the frames at rest).
 - Each result comes back through a pipe to a thread of the parent that calls
   `deliver(tag, images)` with the tag given to `submit` (the caller's info for that
   request).
@@ -169,12 +170,19 @@ class RenderProcess:
 
 
 def _serve(*, factory, factory_kwargs, shared, size, wake, stop, send, period) -> None:
-    """The child: renders the newest request at most once per `period` s until `stop`."""
+    """The child: sends a frame for the newest request at most once per `period` s, and
+    renders at most once per `period` s (a moved pose after frames at rest renders at once
+    when the last render is a period old) until `stop`."""
     render = factory(**factory_kwargs)
     send.send(READY)
     parent = multiprocessing.parent_process()
     done, last_vector, last_images = 0, None, None
-    next_start = -np.inf
+    last_sent = last_render = -np.inf
+
+    def newest():
+        with shared.get_lock():
+            return int(shared[0]), np.array(shared[1 : size + 1])
+
     try:
         while not stop.is_set():
             if not wake.wait(IDLE_WAIT):
@@ -182,24 +190,22 @@ def _serve(*, factory, factory_kwargs, shared, size, wake, stop, send, period) -
                     return
                 continue
             wake.clear()
-            with shared.get_lock():
-                seq, vector = int(shared[0]), np.array(shared[1 : size + 1])
+            seq, vector = newest()
             if seq <= done:
                 continue
-            pause = next_start - time.perf_counter()
+            moved = last_vector is None or not np.array_equal(vector, last_vector)
+            pause = (last_render if moved else last_sent) + period - time.perf_counter()
             if pause > 0:
-                time.sleep(pause)  # at most one frame per period
-                with shared.get_lock():  # the newest request after the pause
-                    seq, vector = int(shared[0]), np.array(shared[1 : size + 1])
+                time.sleep(pause)
+                seq, vector = newest()  # the newest request after the pause
             start = time.perf_counter()
-            next_start = start + period
             render_s = 0.0
             if last_vector is None or not np.array_equal(vector, last_vector):
                 last_images = [np.ascontiguousarray(image) for image in render(vector)]
-                last_vector = vector
+                last_vector, last_render = vector, start
                 render_s = time.perf_counter() - start
             send.send(Rendered(seq=seq, images=last_images, render_s=render_s))
-            done = seq
+            done, last_sent = seq, start
     except (BrokenPipeError, EOFError):
         return  # the parent has gone
     finally:
