@@ -1,6 +1,7 @@
 """ConsoleView: the endoscope view published to the browser console (analysis/streaming)."""
 
 import dataclasses
+import logging
 import math
 import time
 import typing
@@ -19,6 +20,11 @@ from dwellcam.analysis.streaming.render_process import RenderProcess
 from dwellcam.analysis.streaming.server import ConsoleConfig, FrameServer
 from dwellcam.systems.region_proposer import Candidates
 from dwellcam.systems.viewpoint_ranker import RankedViewpoints
+
+RENDERER_READY_WAIT = 300.0
+"""s a run waits at its start for the view's renderer process (a fresh interpreter that
+imports Drake and builds the scene: a few seconds, a minute on a loaded machine)."""
+_log = logging.getLogger(__name__)
 
 VIEW_REQUEST_SIZE = 16 + 6
 """What a view renderer is handed: X_BP (4x4, row-major, m) and the six servo angles (rad)."""
@@ -133,6 +139,8 @@ class ConsoleView(LeafSystem):
         else:
             self._angles = self.DeclareVectorInputPort("servo_angles", 6)
             renderer.connect(self._show_rendered)
+            # The run starts once the view can be shown (a short run would show nothing).
+            self.DeclareInitializationPublishEvent(self._wait_for_renderer)
         self._X_BP = self.DeclareAbstractInputPort(
             "X_BP_measured", AbstractValue.Make(RigidTransform())
         )
@@ -159,6 +167,14 @@ class ConsoleView(LeafSystem):
         if self._renderer is not None:
             self._renderer.close()
         self._server.close()
+
+    def _wait_for_renderer(self, context) -> None:
+        if not self._renderer.wait_ready(RENDERER_READY_WAIT):
+            _log.warning(
+                "the console view's renderer is not ready after %.0f s: the run starts "
+                "without it (the view follows once it is)",
+                RENDERER_READY_WAIT,
+            )
 
     def _latch_overlay(self, context, state) -> None:
         candidates = self._candidates.Eval(context)
