@@ -7,7 +7,9 @@ when the scenario generated it).
 On every way out (the end, Ctrl-C, an exception) the platform is left holding its last safe
 command (the Diagram simply stops stepping), and the hardware ports are closed, which homes
 the platform first when the driver is configured so (`home_on_exit`); a further Ctrl-C
-while they close is held back until they are closed.
+while they close is held back until they are closed. During the run, Ctrl-C sets a flag that
+the loop reads after each step (`_CtrlC`) rather than raising wherever the main thread is,
+so that it cannot be lost.
 
 Real time: with the simulator's ``target_realtime_rate`` 1.0 the periodic events (the socket
 polls, the control ticks, the serial writes) are paced on the wall clock: by `WakeOnDataPacer`
@@ -175,17 +177,22 @@ def run_station(
             station.visualizer.StartRecording(set_transforms_while_recording=True)
         start = time.perf_counter()
         stopped_by = "duration"
+        interrupted = _CtrlC()
         try:
-            while context.get_time() < duration:
-                advance(min(duration, context.get_time() + step))
-                done = [observer.stepped(station_context) for observer in observers]
-                if _stop_pressed(meshcat, station):
-                    stopped_by = "stop button"
-                    break
-                if any(done):
-                    stopped_by = "done"
-                    break
-        except KeyboardInterrupt:
+            with interrupted:
+                while context.get_time() < duration:
+                    advance(min(duration, context.get_time() + step))
+                    done = [observer.stepped(station_context) for observer in observers]
+                    if interrupted.pressed:
+                        stopped_by = "ctrl-c"
+                        break
+                    if _stop_pressed(meshcat, station):
+                        stopped_by = "stop button"
+                        break
+                    if any(done):
+                        stopped_by = "done"
+                        break
+        except KeyboardInterrupt:  # off the main thread, or raised by a caller's handler
             stopped_by = "ctrl-c"
         finally:
             wall = time.perf_counter() - start
@@ -206,6 +213,37 @@ def run_station(
     finally:
         gc.unfreeze()
         _close_deferring_ctrl_c(station)
+
+
+class _CtrlC:
+    """Ctrl-C (SIGINT) during the run as a flag the run loop reads after each step.
+
+    A KeyboardInterrupt is raised wherever the main thread happens to be, and CPython drops
+    one raised inside a finaliser or a callback it cannot propagate from ("Exception
+    ignored in ..."): a lost Ctrl-C leaves the platform following the master. The handler
+    only sets a flag, so no Ctrl-C is lost; the loop stops within one `step` of simulated
+    time. Only the main thread can install a handler; elsewhere nothing changes (the
+    KeyboardInterrupt path stays)."""
+
+    def __init__(self):
+        self.pressed = False
+        self._installed = False
+        self._previous = None
+
+    def __enter__(self) -> "_CtrlC":
+        if threading.current_thread() is threading.main_thread():
+            self._previous = signal.signal(signal.SIGINT, self._press)
+            self._installed = True
+        return self
+
+    def _press(self, *_) -> None:
+        self.pressed = True
+
+    def __exit__(self, *_) -> None:
+        if self._installed:
+            previous = self._previous
+            restored = signal.default_int_handler if previous is None else previous
+            signal.signal(signal.SIGINT, restored)
 
 
 def _stop_pressed(meshcat: Meshcat | None, station: Station) -> bool:

@@ -29,7 +29,7 @@ from dwellcam.analysis.testing.browser import TeleopProcess, launch_chromium, mi
 
 pytestmark = pytest.mark.render
 
-WAIT = 180.0
+WAIT = 600.0
 """s: the safety net of every wait (a loaded 2-core machine renders slowly)."""
 DWELL = 8.0
 """s of simulated time held still after the release: the servos settle (about 1 s), then the

@@ -9,7 +9,7 @@ from tests.paths import SCENARIOS
 
 pytestmark = pytest.mark.render
 
-WAIT_MS = 180_000
+WAIT_MS = 600_000
 """ms: the safety net of every wait."""
 
 

@@ -18,6 +18,8 @@ from dwellcam.diagrams.scenario import load_scenario
 from tests.paths import SCENARIOS
 
 SCENARIO = SCENARIOS / "hardware_firmware.yaml"
+SAFETY_NET = 300.0
+"""s a wait lasts before the test gives up (a loaded machine starts the child slowly)."""
 
 
 def free_udp_port() -> int:
@@ -66,12 +68,12 @@ def test_teleop_command_on_hardware_stops_on_sigint_and_homes(tmp_path):
         sender = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         try:
             # Running once the driver has homed the platform on opening the port.
-            assert wait_for(lambda: peer.snapshot()[0], timeout=60), "teleop never started"
+            assert wait_for(lambda: peer.snapshot()[0], timeout=SAFETY_NET), "teleop never started"
             p0 = np.array([0.0, -0.36, 0.13])
             pose_to = ("127.0.0.1", pose_port)
             # 250 Hz: press at 40 ms, then 20 mm/s of master until the firmware has been told
             # -0.17 in (22 mm of master), then Ctrl-C (a loaded machine only delays it).
-            end = time.monotonic() + 60  # a safety net
+            end = time.monotonic() + SAFETY_NET
             k = 0
             while not told_the_end(peer) and time.monotonic() < end:
                 t = 0.004 * k
@@ -81,13 +83,13 @@ def test_teleop_command_on_hardware_stops_on_sigint_and_homes(tmp_path):
                 k += 1
                 time.sleep(0.004)
             child.send_signal(signal.SIGINT)  # Ctrl-C
-            output, _ = child.communicate(timeout=60)
+            output, _ = child.communicate(timeout=SAFETY_NET)
         finally:
             sender.close()
             if child.poll() is None:
                 child.kill()
                 child.communicate()
-        assert wait_for(lambda: peer.snapshot()[0][-1].frame == HOME_FRAME, timeout=60)
+        assert wait_for(lambda: peer.snapshot()[0][-1].frame == HOME_FRAME, timeout=SAFETY_NET)
         frames, _, violations = peer.snapshot()
     assert child.returncode == 0, output
     assert "stopped by ctrl-c" in output

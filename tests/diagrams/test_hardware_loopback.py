@@ -20,6 +20,7 @@ import _thread
 import contextlib
 import math
 import os
+import signal
 import socket
 import threading
 import time
@@ -243,7 +244,7 @@ def assert_inside_box(frames, scenario) -> None:
         assert z == 0.0 and command.angles_deg.tolist() == [0.0, 0.0, 0.0], received.frame
 
 
-SAFETY_NET = 60.0
+SAFETY_NET = 300.0
 """s a test waits for what must happen before it gives up (never reached unless broken)."""
 
 
@@ -686,23 +687,27 @@ def test_run_teleop_real_time_ctrl_c_holds_homes_and_closes():
                 # Ctrl-C comes once the firmware has been told -1.6 mm (8 mm of master): on
                 # a loaded machine the Diagram may lag the thread's clock, and the master
                 # keeps moving until then.
-                wait_for(lambda: any(
-                    f.command.translation_m[0] < -0.0016 + 0.5 * CODE_M
-                    for f in pose_frames(peer.snapshot()[0])
-                ))  # fmt: skip
-                _thread.interrupt_main()
+                try:
+                    wait_for(lambda: any(
+                        f.command.translation_m[0] < -0.0016 + 0.5 * CODE_M
+                        for f in pose_frames(peer.snapshot()[0])
+                    ))  # fmt: skip
+                finally:  # whatever happens here, the run must end (the asserts say why)
+                    _thread.interrupt_main()
 
             threads.append(streaming_thread(
                 mtm.pose_address, stop, ready=lambda: peer.snapshot()[0],
                 then=interrupt_once_followed, after=0.3, motion_end=SAFETY_NET,
             ))  # fmt: skip
 
+        handler = signal.getsignal(signal.SIGINT)
         try:
             result = run_teleop(scenario, meshcat=None, on_station=start)
         finally:
             stop.set()
             for thread in threads:
                 thread.join()
+        assert signal.getsignal(signal.SIGINT) is handler  # the run's Ctrl-C flag is gone
         assert wait_for(lambda: peer.snapshot()[0][-1].frame == HOME_FRAME)
         frames, _, violations = peer.snapshot()
     assert result.stopped_by == "ctrl-c" and result.simulated_time > 0.0
