@@ -94,14 +94,22 @@ def box_iou(a, b) -> float:
 
 
 def pixels_inside(mask: np.ndarray, boxes: np.ndarray) -> np.ndarray:
-    """(N,) number of the mask's pixels inside each box (via an integral image)."""
-    H, W = mask.shape
+    """(N,) number of the mask's pixels inside each box (via an integral image of the
+    mask's bounding rectangle only: a body covers a small part of a 1080p mask, and the
+    count outside that rectangle is zero anyway)."""
+    boxes = np.asarray(boxes, dtype=np.int64).reshape(-1, 4)
+    rows, cols = np.nonzero(mask.any(axis=1))[0], np.nonzero(mask.any(axis=0))[0]
+    if rows.size == 0:
+        return np.zeros(len(boxes), np.int64)
+    top, left = int(rows[0]), int(cols[0])
+    crop = mask[top : int(rows[-1]) + 1, left : int(cols[-1]) + 1]
+    H, W = crop.shape
     integral = np.zeros((H + 1, W + 1), np.int64)
-    integral[1:, 1:] = np.cumsum(np.cumsum(mask.astype(np.int64), axis=0), axis=1)
-    x0 = np.clip(boxes[:, 0], 0, W)
-    y0 = np.clip(boxes[:, 1], 0, H)
-    x1 = np.clip(boxes[:, 0] + boxes[:, 2], 0, W)
-    y1 = np.clip(boxes[:, 1] + boxes[:, 3], 0, H)
+    integral[1:, 1:] = np.cumsum(np.cumsum(crop.astype(np.int64), axis=0), axis=1)
+    x0 = np.clip(boxes[:, 0] - left, 0, W)
+    y0 = np.clip(boxes[:, 1] - top, 0, H)
+    x1 = np.clip(boxes[:, 0] + boxes[:, 2] - left, 0, W)
+    y1 = np.clip(boxes[:, 1] + boxes[:, 3] - top, 0, H)
     return integral[y1, x1] - integral[y0, x1] - integral[y1, x0] + integral[y0, x0]
 
 

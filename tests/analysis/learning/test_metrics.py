@@ -40,6 +40,27 @@ def test_pixels_inside_counts_clipped_boxes():
     )
 
 
+def test_pixels_inside_equals_counting_every_pixel():
+    """The integral image over the mask's bounding rectangle counts exactly what counting
+    the mask's pixels in each box would, for boxes inside, across and outside the mask's
+    rectangle and the image, and for an empty mask."""
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        mask = np.zeros((60, 90), bool)
+        x, y = rng.integers(0, 80), rng.integers(0, 50)
+        mask[y : y + rng.integers(1, 15), x : x + rng.integers(1, 15)] = True
+        mask &= rng.random(mask.shape) < 0.7
+        boxes = np.column_stack(
+            [rng.integers(-20, 100, 30), rng.integers(-20, 70, 30), rng.integers(1, 60, (30, 2))]
+        )
+        expected = [
+            int(mask[max(by, 0) : max(by + bh, 0), max(bx, 0) : max(bx + bw, 0)].sum())
+            for bx, by, bw, bh in boxes
+        ]
+        np.testing.assert_array_equal(pixels_inside(mask, boxes), expected)
+    np.testing.assert_array_equal(pixels_inside(np.zeros((5, 5), bool), [[0, 0, 5, 5]]), [0])
+
+
 def test_tight_boxes_are_correct():
     assert correctly_boxed([(10, 10, 40, 30), (100, 50, 30, 30)], [A, B]).tolist() == [True, True]
     # Regions work as well as plain boxes.
