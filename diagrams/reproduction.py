@@ -135,7 +135,9 @@ def _record(
 def _candidates(demos, pipeline, *, config: ReproductionConfig, what: str, client=None):
     """Every demonstration's candidate regions, features and labels (in demonstration order),
     with a progress bar; on the cluster when there is one (a task per demonstration; `demos`
-    then the futures of the demonstrations scattered to it once, for both pipelines)."""
+    then the futures of the demonstrations scattered to it once, for both pipelines), where
+    they stay: the list is returned as one future (`_collect`) that the protocol's tasks
+    read, never brought to this process."""
     from tqdm import tqdm
 
     bar = tqdm(total=len(demos), desc=what, unit="demo", disable=not config.progress, leave=False)
@@ -151,7 +153,30 @@ def _candidates(demos, pipeline, *, config: ReproductionConfig, what: str, clien
         futures = client.map(extract_candidates, demos, pipeline=pipeline, pure=False)
         for _ in as_completed(futures):
             bar.update(1)
-        return client.gather(futures)
+        return client.submit(_collect, *futures, pure=False)
+
+
+def _collect(*items) -> list:
+    """The items as one list (a task: the candidates of all demonstrations in one future)."""
+    return list(items)
+
+
+def _submitter(client):
+    """`run_protocol`'s `submit`: here (None) or a task on the cluster."""
+    if client is None:
+        return None
+
+    def submit(function, *args, **kwargs):
+        return client.submit(function, *args, pure=False, **kwargs)
+
+    return submit
+
+
+def _run(client, function, *args):
+    """function(*args) here, or as a task on the cluster (its arguments may be futures)."""
+    if client is None:
+        return function(*args)
+    return client.submit(function, *args, pure=False).result()
 
 
 def reproduce_experiment(
@@ -212,6 +237,7 @@ def reproduce_experiment(
                 n_resamples=config.n_resamples,
                 n_train=config.n_train,
                 n_test=config.n_test,
+                submit=_submitter(client),
             )
         results[name] = result
         with clock.phase("held-out block", name):
@@ -222,7 +248,9 @@ def reproduce_experiment(
                 what=f"{name} held-out block",
                 client=client,
             )
-            held_out[name] = evaluate_held_out(result.model, result.baseline, held_out_candidates)
+            held_out[name] = _run(
+                client, evaluate_held_out, result.model, result.baseline, held_out_candidates
+            )
         with clock.phase("figures and models", name):
             if result.curve is not None:
                 plot_learning_curve(

@@ -426,6 +426,32 @@ class ProtocolResult:
         return ", ".join(n if counts[n] == 1 else f"{n} x{counts[n]}" for n in ordered)
 
 
+class _Done:
+    """A result computed here, shaped like a future (`result()`)."""
+
+    def __init__(self, value):
+        self.value = value
+
+    def result(self):
+        return self.value
+
+
+def _run_here(function, *args, **kwargs) -> _Done:
+    return _Done(function(*args, **kwargs))
+
+
+def fit_on_all(candidates: list[DemoCandidates], pipeline: Pipeline) -> dict:
+    """The protocol's figures over every demonstration: box accuracy (proposals need no
+    training), the model and the best single feature fitted on every labelled one
+    (`ProtocolResult`'s fields)."""
+    labelled = [d for d in candidates if d.labelled]
+    return {
+        "box_accuracy_all": box_accuracy([(d.boxes, d.body_masks) for d in candidates]),
+        "model": fit_model(pipeline, labelled, meta=training_meta(labelled)),
+        "baseline": single_feature_baseline(pipeline, labelled),
+    }
+
+
 def run_protocol(
     demos: list[Demonstration] | list[DemoCandidates],
     pipeline: Pipeline,
@@ -435,16 +461,26 @@ def run_protocol(
     n_resamples: int = 20,
     n_train: int = 100,
     n_test: int = 25,
+    submit=None,
 ) -> ProtocolResult:
     """`run_experiment` over n_splits random splits (seeds seed, seed + 1, ...; the learning
     curve on the first only), box accuracy over all demonstrations, and the model fitted on
-    all labelled demonstrations."""
-    candidates = [
-        d if isinstance(d, DemoCandidates) else extract_candidates(d, pipeline) for d in demos
-    ]
+    all labelled demonstrations (`fit_on_all`).
+
+    These n_splits + 1 parts are independent and deterministic: `submit(function, *args,
+    **kwargs)`, returning a future (`result()`), runs them elsewhere, e.g. a Dask client's
+    (diagrams/reproduction.py), with `demos` then the candidates or anything `submit`
+    resolves to them (a Dask future of the list); None: here, one after another. The result
+    is the same either way."""
+    if submit is None:
+        demos = [
+            d if isinstance(d, DemoCandidates) else extract_candidates(d, pipeline) for d in demos
+        ]
+        submit = _run_here
     splits = [
-        run_experiment(
-            candidates,
+        submit(
+            run_experiment,
+            demos,
             pipeline,
             n_train=n_train,
             n_test=n_test,
@@ -453,13 +489,9 @@ def run_protocol(
         )
         for k in range(n_splits)
     ]
-    labelled = [d for d in candidates if d.labelled]
+    whole = submit(fit_on_all, demos, pipeline)
     return ProtocolResult(
-        pipeline=pipeline.name,
-        splits=splits,
-        box_accuracy_all=box_accuracy([(d.boxes, d.body_masks) for d in candidates]),
-        model=fit_model(pipeline, labelled, meta=training_meta(labelled)),
-        baseline=single_feature_baseline(pipeline, labelled),
+        pipeline=pipeline.name, splits=[s.result() for s in splits], **whole.result()
     )
 
 
