@@ -427,9 +427,11 @@ def _stain_alpha(markings, rng, to_px, scale, shape) -> np.ndarray:
 
 
 def _png(rgb_01: np.ndarray) -> bytes:
-    """PNG bytes of an (H, W, 3) sRGB image with values 0..1."""
+    """PNG bytes of an (H, W, 3) sRGB image with values 0..1 ((H, W, 1): grey, quantised
+    once and then repeated in the three channels)."""
     image = np.round(np.clip(rgb_01, 0, 1) * 255).astype(np.uint8)
-    ok, data = cv2.imencode(".png", image[..., ::-1])
+    image = np.broadcast_to(image, (*image.shape[:2], 3))
+    ok, data = cv2.imencode(".png", np.ascontiguousarray(image[..., ::-1]))
     if not ok:
         raise RuntimeError("OpenCV failed to encode a PNG texture")
     return data.tobytes()
@@ -601,7 +603,7 @@ def slab_gltf(slab: Slab, *, cache_dir: str | Path | None = None) -> Path:
                 marks = marks * factors
             factors = marks
         if factors is not None:
-            texture_png = _png(linear_to_srgb(np.broadcast_to(factors, (*factors.shape[:2], 3))))
+            texture_png = _png(linear_to_srgb(factors))  # a grey texture: one channel
         material = PbrMaterial(
             base_color_rgb=tuple(np.clip(color, 0, 1)),
             roughness=roughness_from_glossiness(slab.glossiness),
