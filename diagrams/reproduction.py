@@ -182,10 +182,10 @@ def _run(client, function, *args):
 def reproduce_experiment(
     config: ReproductionConfig, experiment: int, out: Path, *, client=None
 ) -> ExperimentReport:
-    """One experiment end to end (module docstring); `client`: the Dask cluster recording
-    and candidate extraction run on (diagrams/cluster.py; None: recording in this process or
-    on a LocalCluster of config.workers, extraction here). Prints a line per phase with its
-    time (`PhaseClock`)."""
+    """One experiment end to end (module docstring); `client`: the Dask cluster recording,
+    candidate extraction, the protocol's splits and the held-out evaluation run on
+    (diagrams/cluster.py; None: recording in this process or on a LocalCluster of
+    config.workers, the rest here). Prints a line per phase with its time (`PhaseClock`)."""
     clock = PhaseClock(f"[experiment {experiment}]")
     definition = EXPERIMENTS[experiment]
     scenes, expert = config.preset or definition.scenes, config.expert or definition.expert
