@@ -46,7 +46,7 @@ from pathlib import Path
 import numpy as np
 
 from dwellcam.analysis.common.files import write_atomically
-from dwellcam.analysis.learning.ranker import make_pipeline
+from dwellcam.analysis.learning.ranker import checked_fits, make_pipeline
 
 
 def mse(y_true: np.ndarray, y_pred: np.ndarray) -> float:
@@ -307,6 +307,14 @@ def learning_curve(
     sizes = np.asarray(sorted(int(s) for s in sizes))
     if sizes.size == 0 or sizes[0] < 2 or sizes[-1] > n:
         raise ValueError(f"sizes must lie in 2..{n} (the training set), got {sizes.tolist()}")
+    for name, array in (
+        ("X_train", X_train),
+        ("y_train", y_train),
+        ("X_test", X_test),
+        ("y_test", y_test),
+    ):
+        if not np.all(np.isfinite(array)):
+            raise ValueError(f"learning_curve: {name} has NaN or inf values")
     if fit is None:
 
         def fit(X, y):
@@ -314,14 +322,15 @@ def learning_curve(
 
     rng = np.random.default_rng(seed)
     stats = np.zeros((len(sizes), 4))
-    for k, size in enumerate(sizes):
-        train, test = [], []
-        for _ in range(n_resamples):
-            idx = rng.choice(n, size=size, replace=False)
-            model = fit(X_train[idx], y_train[idx])
-            train.append(mse(y_train[idx], model.predict(X_train[idx])))
-            test.append(mse(y_test, model.predict(X_test)))
-        stats[k] = np.mean(train), np.std(train), np.mean(test), np.std(test)
+    with checked_fits():  # the inputs are checked above
+        for k, size in enumerate(sizes):
+            train, test = [], []
+            for _ in range(n_resamples):
+                idx = rng.choice(n, size=size, replace=False)
+                model = fit(X_train[idx], y_train[idx])
+                train.append(mse(y_train[idx], model.predict(X_train[idx])))
+                test.append(mse(y_test, model.predict(X_test)))
+            stats[k] = np.mean(train), np.std(train), np.mean(test), np.std(test)
     return LearningCurve(
         sizes=sizes,
         train_mse_mean=stats[:, 0],

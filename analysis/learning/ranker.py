@@ -48,6 +48,7 @@ import warnings
 from pathlib import Path
 
 import numpy as np
+import sklearn
 from sklearn.exceptions import ConvergenceWarning
 from sklearn.linear_model import ElasticNet, LinearRegression, Ridge
 from sklearn.model_selection import GroupShuffleSplit, ShuffleSplit
@@ -89,6 +90,14 @@ def make_pipeline(
     else:
         model = LinearRegression()
     return Pipeline([("scaler", StandardScaler()), ("model", model)])
+
+
+def checked_fits():
+    """scikit-learn without its per-call input and parameter checks, for the many small fits
+    of a search or a learning curve on data checked once (`check_training_data`; the
+    parameters by `make_pipeline`): the same numbers, about a third less time per fit (at
+    100 samples the checks cost about as much as the fit)."""
+    return sklearn.config_context(assume_finite=True, skip_parameter_validation=True)
 
 
 @dataclasses.dataclass
@@ -154,6 +163,7 @@ def select_hyperparameters(
 ) -> HyperparameterSearch:
     """The grid point with the lowest MSE on one random hold-out (by group if groups given)."""
     config = (config or RankerConfig()).validate()
+    X, y = check_training_data(X, y, [f"feature {j}" for j in range(np.shape(X)[-1])])
     n = X.shape[0]
     if groups is None:
         splitter = ShuffleSplit(
@@ -176,12 +186,12 @@ def select_hyperparameters(
     for lam in config.lambdas:
         for alp in config.alphas:
             model = make_pipeline(lam, alp, len(train), max_iter=config.max_iter)
-            with warnings.catch_warnings():
+            with warnings.catch_warnings(), checked_fits():
                 # A grid point that has not fully converged (tiny penalties on collinear
                 # features, e.g. area and the colour counts) is still judged by its MSE.
                 warnings.simplefilter("ignore", ConvergenceWarning)
                 model.fit(X[train], y[train])
-            mse = float(np.mean((model.predict(X[hold]) - y[hold]) ** 2))
+                mse = float(np.mean((model.predict(X[hold]) - y[hold]) ** 2))
             table.append((float(lam), float(alp), mse))
     best = min(table, key=lambda row: (row[2], -row[0], -row[1]))  # ties: more regularised
     return HyperparameterSearch(
