@@ -46,7 +46,7 @@ from pathlib import Path
 import numpy as np
 
 from dwellcam.analysis.common.files import write_atomically
-from dwellcam.analysis.learning.ranker import make_pipeline
+from dwellcam.analysis.learning.ranker import checked_fits, make_pipeline
 
 
 def mse(y_true: np.ndarray, y_pred: np.ndarray) -> float:
@@ -94,14 +94,22 @@ def box_iou(a, b) -> float:
 
 
 def pixels_inside(mask: np.ndarray, boxes: np.ndarray) -> np.ndarray:
-    """(N,) number of the mask's pixels inside each box (via an integral image)."""
-    H, W = mask.shape
+    """(N,) number of the mask's pixels inside each box (via an integral image of the
+    mask's bounding rectangle only: a body covers a small part of a 1080p mask, and the
+    count outside that rectangle is zero anyway)."""
+    boxes = np.asarray(boxes, dtype=np.int64).reshape(-1, 4)
+    rows, cols = np.nonzero(mask.any(axis=1))[0], np.nonzero(mask.any(axis=0))[0]
+    if rows.size == 0:
+        return np.zeros(len(boxes), np.int64)
+    top, left = int(rows[0]), int(cols[0])
+    crop = mask[top : int(rows[-1]) + 1, left : int(cols[-1]) + 1]
+    H, W = crop.shape
     integral = np.zeros((H + 1, W + 1), np.int64)
-    integral[1:, 1:] = np.cumsum(np.cumsum(mask.astype(np.int64), axis=0), axis=1)
-    x0 = np.clip(boxes[:, 0], 0, W)
-    y0 = np.clip(boxes[:, 1], 0, H)
-    x1 = np.clip(boxes[:, 0] + boxes[:, 2], 0, W)
-    y1 = np.clip(boxes[:, 1] + boxes[:, 3], 0, H)
+    integral[1:, 1:] = np.cumsum(np.cumsum(crop.astype(np.int64), axis=0), axis=1)
+    x0 = np.clip(boxes[:, 0] - left, 0, W)
+    y0 = np.clip(boxes[:, 1] - top, 0, H)
+    x1 = np.clip(boxes[:, 0] + boxes[:, 2] - left, 0, W)
+    y1 = np.clip(boxes[:, 1] + boxes[:, 3] - top, 0, H)
     return integral[y1, x1] - integral[y0, x1] - integral[y1, x0] + integral[y0, x0]
 
 
@@ -299,6 +307,14 @@ def learning_curve(
     sizes = np.asarray(sorted(int(s) for s in sizes))
     if sizes.size == 0 or sizes[0] < 2 or sizes[-1] > n:
         raise ValueError(f"sizes must lie in 2..{n} (the training set), got {sizes.tolist()}")
+    for name, array in (
+        ("X_train", X_train),
+        ("y_train", y_train),
+        ("X_test", X_test),
+        ("y_test", y_test),
+    ):
+        if not np.all(np.isfinite(array)):
+            raise ValueError(f"learning_curve: {name} has NaN or inf values")
     if fit is None:
 
         def fit(X, y):
@@ -306,14 +322,15 @@ def learning_curve(
 
     rng = np.random.default_rng(seed)
     stats = np.zeros((len(sizes), 4))
-    for k, size in enumerate(sizes):
-        train, test = [], []
-        for _ in range(n_resamples):
-            idx = rng.choice(n, size=size, replace=False)
-            model = fit(X_train[idx], y_train[idx])
-            train.append(mse(y_train[idx], model.predict(X_train[idx])))
-            test.append(mse(y_test, model.predict(X_test)))
-        stats[k] = np.mean(train), np.std(train), np.mean(test), np.std(test)
+    with checked_fits():  # the inputs are checked above
+        for k, size in enumerate(sizes):
+            train, test = [], []
+            for _ in range(n_resamples):
+                idx = rng.choice(n, size=size, replace=False)
+                model = fit(X_train[idx], y_train[idx])
+                train.append(mse(y_train[idx], model.predict(X_train[idx])))
+                test.append(mse(y_test, model.predict(X_test)))
+            stats[k] = np.mean(train), np.std(train), np.mean(test), np.std(test)
     return LearningCurve(
         sizes=sizes,
         train_mse_mean=stats[:, 0],
