@@ -33,8 +33,17 @@ training data (the paper's procedure), optionally holding out whole demonstratio
 (GroupShuffleSplit on ``groups``, so a demonstration's regions are never on both sides); the
 model is then refitted on all the training data.
 
-Saved as a small JSON file (no pickle): coefficients, intercept, scaler mean and scale, feature
-names and set, hyper-parameters, format version. `Ranker.load` validates it.
+Out-of-range features: a linear model extrapolates without bound, so one region whose
+features lie far outside anything seen in training (a thin sliver at the shaded rim of a glossy
+disc had a prediction of 12.8 for labels in [0, 1]) can outrank every real body. The ranker
+keeps each feature's training range (min and max over the training rows) and `predict` clips
+features to it first: inside the range nothing changes, beyond it the score is that of the
+nearest edge of the range. Models saved before the range was kept (no ``feature_min`` /
+``feature_max`` fields) do not clip.
+
+Saved as a small JSON file (no pickle): coefficients, intercept, scaler mean and scale, the
+features' training range, feature names and set, hyper-parameters, format version.
+`Ranker.load` validates it.
 
 Bad data: NaN / inf features or labels raise ValueError naming the columns (drop regions of
 demonstrations without a dwell, whose labels are NaN, before fitting); constant labels raise
@@ -60,6 +69,9 @@ from dwellcam.analysis.learning.features import FEATURE_SETS
 
 FORMAT = "dwellcam-ranker"
 FORMAT_VERSION = 1
+
+_OPTIONAL_ARRAYS = ("feature_min", "feature_max")
+"""Per-feature fields a version-1 file may lack (saved before they were kept): then None."""
 
 
 def paper_to_sklearn(lambda_l2: float, alpha_l1: float, n_samples: int) -> tuple[float, float]:
@@ -205,6 +217,8 @@ class Ranker:
         alpha_l1: float,
         n_train: int = 0,
         holdout_mse: float | None = None,
+        feature_min=None,
+        feature_max=None,
     ):
         self.feature_names = tuple(str(n) for n in feature_names)
         self.feature_set = str(feature_set)
@@ -216,6 +230,11 @@ class Ranker:
         self.alpha_l1 = float(alpha_l1)
         self.n_train = int(n_train)
         self.holdout_mse = None if holdout_mse is None else float(holdout_mse)
+        if (feature_min is None) != (feature_max is None):
+            raise ValueError("give both feature_min and feature_max, or neither")
+        self.feature_min = None if feature_min is None else np.asarray(feature_min, float)
+        self.feature_max = None if feature_max is None else np.asarray(feature_max, float)
+        """Per feature, the smallest and largest training value (None: not known, no clip)."""
 
     @classmethod
     def fit(
@@ -260,11 +279,16 @@ class Ranker:
             alpha_l1=alpha_l1,
             n_train=X.shape[0],
             holdout_mse=holdout_mse,
+            feature_min=X.min(axis=0),
+            feature_max=X.max(axis=0),
         )
 
     def predict(self, X: np.ndarray) -> np.ndarray:
-        """(n,) scores of feature rows X (n, F)."""
+        """(n,) scores of feature rows X (n, F), each feature first clipped to its training
+        range when that is known (module docstring, "Out-of-range features")."""
         X, _ = check_training_data(X, None, self.feature_names)
+        if self.feature_min is not None:
+            X = np.clip(X, self.feature_min, self.feature_max)
         return ((X - self.scaler_mean) / self.scaler_scale) @ self.coef + self.intercept
 
     # ------------------------------------------------------------------------- JSON
@@ -289,6 +313,14 @@ class Ranker:
             "hyperparameters": hyper,
             "n_train": self.n_train,
             "holdout_mse": self.holdout_mse,
+            **(
+                {}
+                if self.feature_min is None
+                else {
+                    "feature_min": self.feature_min.tolist(),
+                    "feature_max": self.feature_max.tolist(),
+                }
+            ),
         }
 
     @classmethod
@@ -319,6 +351,8 @@ class Ranker:
 
         def numbers(field: str, length: int | None) -> np.ndarray:
             value = data.get(field)
+            if value is None and field in _OPTIONAL_ARRAYS:
+                return None
             if not isinstance(value, list) or not all(
                 isinstance(v, (int, float)) and not isinstance(v, bool) for v in value
             ):
@@ -338,6 +372,11 @@ class Ranker:
         scale = numbers("scaler_scale", n)
         if np.any(scale <= 0):
             fail("field 'scaler_scale' must be > 0")
+        low, high = numbers("feature_min", n), numbers("feature_max", n)
+        if (low is None) != (high is None):
+            fail("fields 'feature_min' and 'feature_max' come together")
+        if low is not None and np.any(low > high):
+            fail("field 'feature_min' must not exceed 'feature_max'")
         intercept = data.get("intercept")
         if not isinstance(intercept, (int, float)) or not math.isfinite(intercept):
             fail(f"field 'intercept' must be a finite number, got {intercept!r}")
@@ -365,6 +404,8 @@ class Ranker:
             alpha_l1=alp,
             n_train=n_train,
             holdout_mse=holdout,
+            feature_min=low,
+            feature_max=high,
         )
 
     def save(self, path: str | Path) -> None:

@@ -65,9 +65,41 @@ def test_fit_predicts_and_ranks():
     assert ranker.holdout_mse is not None and ranker.holdout_mse < 0.01
     Xt, yt = data(seed=5)
     assert np.mean((ranker.predict(Xt) - yt) ** 2) < 0.01
-    # Same predictions as the sklearn pipeline fitted with the selected hyper-parameters.
+    # Same predictions as the sklearn pipeline fitted with the selected hyper-parameters (on
+    # features clipped to the training range, see the next test).
     pipe = make_pipeline(ranker.lambda_l2, ranker.alpha_l1, len(y)).fit(X, y)
-    np.testing.assert_allclose(ranker.predict(Xt), pipe.predict(Xt), rtol=1e-9, atol=1e-12)
+    inside = np.clip(Xt, X.min(axis=0), X.max(axis=0))
+    np.testing.assert_allclose(ranker.predict(Xt), pipe.predict(inside), rtol=1e-9, atol=1e-12)
+
+
+def test_out_of_range_features_are_clipped_to_the_training_range(tmp_path):
+    X, y = data()
+    ranker = Ranker.fit(X, y, feature_names=NAMES, lambda_l2=0.0, alpha_l1=0.0)
+    np.testing.assert_array_equal(ranker.feature_min, X.min(axis=0))
+    np.testing.assert_array_equal(ranker.feature_max, X.max(axis=0))
+    # Inside the range nothing changes: the training rows score as the plain linear model.
+    pipe = make_pipeline(0.0, 0.0, len(y)).fit(X, y)
+    np.testing.assert_allclose(ranker.predict(X), pipe.predict(X), rtol=1e-9, atol=1e-12)
+    # A row far outside in the feature the labels follow (like the sliver whose features were
+    # far outside the training range): the linear model alone extrapolates far beyond every
+    # label; clipped, the row scores as the range's edge, near the labels' range.
+    edge = X[np.argmax(y)].copy()
+    wild = edge.copy()
+    wild[6] = X[:, 6].max() + 100 * X[:, 6].std()
+    edge[6] = X[:, 6].max()
+    assert pipe.predict(wild[None])[0] > 10 * y.max()
+    assert ranker.predict(wild[None])[0] == pytest.approx(ranker.predict(edge[None])[0])
+    assert ranker.predict(wild[None])[0] < 2 * y.max()
+    # The range survives the JSON round trip; a file saved without it loads and does not clip.
+    path = tmp_path / "ranker.json"
+    ranker.save(path)
+    assert Ranker.load(path).predict(wild[None])[0] == ranker.predict(wild[None])[0]
+    old = json.loads(path.read_text())
+    del old["feature_min"], old["feature_max"]
+    path.write_text(json.dumps(old))
+    unclipped = Ranker.load(path)
+    assert unclipped.feature_min is None
+    assert unclipped.predict(wild[None])[0] == pytest.approx(pipe.predict(wild[None])[0])
 
 
 def test_hyperparameters_by_holdout_and_by_group():
