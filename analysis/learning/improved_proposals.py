@@ -224,10 +224,18 @@ def improved_regions(image_rgb: np.ndarray, cfg: ImprovedProposalConfig) -> list
     core = cv2.morphologyEx(body.view(np.uint8), cv2.MORPH_OPEN, despeckle)
     groups, apart, slab = _group_cores(small, core, highlight.view(np.uint8), slab, bg, cfg)
     groups = _absorb_fragments(small, groups, slab, cfg, apart)
-    windows = [_upsample_window(g.mask, g.origin, f, (H, W)) for g in groups]
-    allowed = [_upsample_window(g.hull, g.origin, f, (H, W))[0] for g in groups]
+    weak_bg = _weak_background(bg)
+    weak = [] if weak_bg is None else _faint_bodies(small, bright_level, groups, slab, weak_bg, cfg)
+    windows = [_upsample_window(g.mask, g.origin, f, (H, W)) for g in groups + weak]
+    allowed = [_upsample_window(g.hull, g.origin, f, (H, W))[0] for g in groups + weak]
     if cfg.refine and f > 1:
-        _refine_bands(image_rgb, windows, allowed, f, bg, bright_level, cfg)
+        n = len(groups)
+        strong_windows, faint_windows = windows[:n], windows[n:]
+        _refine_bands(image_rgb, strong_windows, allowed[:n], f, bg, bright_level, cfg)
+        if weak:
+            _refine_bands(image_rgb, faint_windows, allowed[n:], f, weak_bg, bright_level, cfg)
+        windows = strong_windows + faint_windows
+    groups = groups + weak
     regions = []
     for (m, origin), group in zip(windows, groups, strict=True):
         region = region_from_mask(m, origin)
@@ -241,12 +249,93 @@ def improved_regions(image_rgb: np.ndarray, cfg: ImprovedProposalConfig) -> list
     )
 
 
+def _inscribed_radius(mask: np.ndarray) -> float:
+    """Pixels: the largest inscribed radius of a (bool or uint8) mask (its distance
+    transform's maximum, zeros beyond the edge)."""
+    padded = cv2.copyMakeBorder(mask.view(np.uint8), 1, 1, 1, 1, cv2.BORDER_CONSTANT, value=0)
+    return float(cv2.distanceTransform(padded, cv2.DIST_L2, 5).max())
+
+
+def _weak_background(bg: "_Background") -> "_Background | None":
+    """The background with the body threshold lowered to the faint-body level
+    (`_FAINT_CHROMA_DISTANCE`, or the slab's noise if higher); None when that is not lower
+    than the body threshold (nothing to gain)."""
+    threshold = max(_FAINT_CHROMA_DISTANCE, bg.noise, bg.slab_threshold * _FAINT_OVER_SLAB)
+    if threshold >= bg.threshold:
+        return None
+    return dataclasses.replace(bg, threshold=threshold)
+
+
+def _faint_bodies(
+    small: np.ndarray,
+    bright_level: np.ndarray,
+    groups: list["_Group"],
+    slab: np.ndarray,
+    weak_bg: "_Background",
+    cfg: ImprovedProposalConfig,
+) -> list["_Group"]:
+    """Bodies of a colour close to the slab's (chroma distance between the faint level and the
+    body threshold: the ``tan`` of the hard phantoms), found apart from the others: the
+    pixels off the slab's colour at the faint level, away from every body found
+    (``_FAINT_CLEARANCE_PX``: the pale rims and blends around a body's colour are its own),
+    opened by a disc (``_FAINT_OPENING_PX``: thin rims, vessels, noise), each component kept
+    if it is big enough (a region's smallest area), not a curve, and convex once what is not
+    plain slab inside its hull is filled (its glints, its shaded side; solidity
+    ``_FAINT_MIN_SOLIDITY``). The strong bodies' classes are not
+    lowered: a lower threshold everywhere splits bodies along the pale bands of highlights.
+    bright_level: the slab's fitted brightness plus highlight_margin (`_classify`)."""
+    h, w = small.shape[:2]
+    faint, _ = _classify(small, bright_level, weak_bg, cfg)
+    taken = np.zeros((h, w), np.uint8)
+    for g in groups:
+        (x, y), (gh, gw) = g.origin, g.mask.shape
+        taken[y : y + gh, x : x + gw] |= g.mask
+    taken = cv2.dilate(taken, _square_kernel(_FAINT_CLEARANCE_PX))
+    candidate = (faint & (taken == 0)).view(np.uint8)
+    disc = cv2.getStructuringElement(
+        cv2.MORPH_ELLIPSE, (2 * _FAINT_OPENING_PX + 1, 2 * _FAINT_OPENING_PX + 1)
+    )
+    candidate = cv2.morphologyEx(candidate, cv2.MORPH_OPEN, disc)
+    n, labels, stats, _ = cv2.connectedComponentsWithStats(candidate, 8)
+    min_area = max(cfg.min_area_fraction * h * w, 1)
+    out = []
+    for k in range(1, n):
+        if stats[k, cv2.CC_STAT_AREA] < min_area:
+            continue
+        x, y, bw, bh = (int(v) for v in stats[k, :4])
+        piece = _filled(_piece(labels, stats, k))
+        if _elongation(piece) > _MAX_ELONGATION:
+            continue
+        body = _fill_convex_hull(piece > 0, slab[y : y + bh, x : x + bw])
+        if _solidity(body.view(np.uint8)) < _FAINT_MIN_SOLIDITY:
+            continue
+        out.append(_Group(origin=(x, y), mask=body.view(np.uint8), hull=_highlight_hull(body, cfg)))
+    return out
+
+
+_FAINT_CHROMA_DISTANCE = 0.025
+"""Chroma distance from the slab-to-white segment above which a pixel may belong to a faint
+body (the hard phantoms' tan lies 0.03-0.05 from the slab; the body threshold's floor is
+``min_chroma_distance``; chosen on the hard-proposals design seeds)."""
+
+_FAINT_OVER_SLAB = 1.5
+"""...and at least this many times the plain-slab threshold (noisy slabs)."""
+
+_FAINT_CLEARANCE_PX = 3
+"""coarse pixels: faint pixels this close to a body found are left to it."""
+
+_FAINT_OPENING_PX = 2
+"""coarse pixels: radius of the disc opening the faint pixels (removes rims and vessels)."""
+
+_FAINT_MIN_SOLIDITY = 0.8
+"""Least solidity of a faint body (discs, rectangles, ellipses; a stain or the slab's tint in
+a corner is ragged)."""
+
+
 def _elongation(mask: np.ndarray) -> float:
     """Area over the squared largest inscribed radius of a (bool or uint8) mask: pi for a
     disc, 4 length / width for a strip, hundreds for a vessel."""
-    padded = cv2.copyMakeBorder(mask.view(np.uint8), 1, 1, 1, 1, cv2.BORDER_CONSTANT, value=0)
-    radius = float(cv2.distanceTransform(padded, cv2.DIST_L2, 5).max())
-    return int(np.count_nonzero(mask)) / max(radius, 1.0) ** 2
+    return int(np.count_nonzero(mask)) / max(_inscribed_radius(mask), 1.0) ** 2
 
 
 def _curvilinear(region: Region) -> bool:
@@ -298,6 +387,7 @@ class _Background:
     value_coeffs: np.ndarray  # (6,) quadratic surface of the slab's HSV value over (x/W, y/H)
     threshold: float  # chroma distance above which a pixel is body colour
     slab_threshold: float  # chroma distance below which a pixel may be plain slab
+    noise: float = 0.0  # noise_k robust standard deviations of the slab's chroma distance
 
 
 def _quad_basis(x: np.ndarray, y: np.ndarray) -> np.ndarray:
@@ -337,7 +427,11 @@ def _estimate_background(small: np.ndarray, cfg: ImprovedProposalConfig) -> _Bac
     )
     slab_threshold = min(threshold, max(cfg.min_slab_chroma_distance, cfg.noise_k * sigma))
     return _Background(
-        chroma=bg_chroma, value_coeffs=coeffs, threshold=threshold, slab_threshold=slab_threshold
+        chroma=bg_chroma,
+        value_coeffs=coeffs,
+        threshold=threshold,
+        slab_threshold=slab_threshold,
+        noise=cfg.noise_k * sigma,
     )
 
 
@@ -662,8 +756,9 @@ def _group_cores(
         min_solidity=cfg.merge_min_solidity,
     )
     sets = _DisjointSets(cores.kept)
+    cut = functools.partial(_cuts_between, cores, highlights, slab=slab, reach_px=cfg.link_reach_px)
     links = _join_across_highlights(
-        cores, highlights, sets, convex, max_chroma_distance=cfg.link_max_chroma_distance
+        cores, highlights, sets, convex, cut, max_chroma_distance=cfg.link_max_chroma_distance
     )
     _join_across_gaps(
         cores,
@@ -821,8 +916,7 @@ def _remove_thin_parts(
         window = labels[y : y + bh, x : x + bw]
         m = (window == i).astype(np.uint8)
         padded = cv2.copyMakeBorder(m, 1, 1, 1, 1, cv2.BORDER_CONSTANT, value=0)
-        radius = float(cv2.distanceTransform(padded, cv2.DIST_L2, 5).max())
-        t = int(_THIN_SHARE * radius)
+        t = int(_THIN_SHARE * _inscribed_radius(m))
         if t < _THIN_MIN_RADIUS_PX:
             continue
         disc = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * t + 1, 2 * t + 1))
@@ -831,12 +925,29 @@ def _remove_thin_parts(
         if not residual.any():
             continue
         n, pieces, piece_stats, _ = cv2.connectedComponentsWithStats(residual.view(np.uint8), 8)
-        long = [k for k in range(1, n) if piece_stats[k, 4] > _THIN_MAX_PIECE * np.pi * t * t]
+        long = [
+            k
+            for k in range(1, n)
+            if piece_stats[k, 4] > _THIN_MAX_PIECE * np.pi * t * t
+            and _inscribed_radius(_piece(pieces, piece_stats, k)) <= _THIN_PIECE_RADIUS_SHARE * t
+        ]
         if long:
             window[np.isin(pieces, long)] = 0
             changed = True
     return changed
 
+
+def _piece(labels: np.ndarray, stats: np.ndarray, k: int) -> np.ndarray:
+    """uint8 mask of component k in its box (OpenCV statistics)."""
+    x, y, bw, bh = (int(v) for v in stats[k, :4])
+    return (labels[y : y + bh, x : x + bw] == k).view(np.uint8)
+
+
+_THIN_PIECE_RADIUS_SHARE = 0.5
+"""...and only if the piece is thin against the opening disc (its largest inscribed radius at
+most this share of the disc's): a vessel (a few coarse pixels wide), not a sliver of a body
+(a triangle's side beyond a highlight streak) that is just too thin for the disc (chosen on
+the hard-proposals design seeds)."""
 
 _THIN_SHARE = 0.4
 """Radius, as a share of a core's largest inscribed radius, of the disc whose opening finds
@@ -1152,6 +1263,7 @@ def _join_across_highlights(
     highlights: _Highlights,
     sets: _DisjointSets,
     convex: Callable[[int, int, int | None], bool],
+    cut: Callable[[int, int, int], bool],
     *,
     max_chroma_distance: float,
 ) -> list[tuple[int, int, int]]:
@@ -1166,11 +1278,50 @@ def _join_across_highlights(
                 frozenset((i, j)) not in cores.apart
                 and sets.find(i) != sets.find(j)
                 and _chroma_distance(cores.chroma[i], cores.chroma[j]) <= max_chroma_distance
-                and convex(i, j, k)
+                and (convex(i, j, k) or cut(i, j, k))
             ):
                 sets.join(i, j)
                 links.append((i, j, k))
     return links
+
+
+def _cuts_between(
+    cores: _Cores,
+    highlights: _Highlights,
+    i: int,
+    j: int,
+    k: int,
+    *,
+    slab: np.ndarray,
+    reach_px: int,
+) -> bool:
+    """Whether highlight k lies between cores i and j like a streak that cuts one body in two
+    (a non-convex body, a star, that the convexity test cannot join): of the pixels within
+    reach_px around the highlight, at most _CUT_MAX_SLAB_SHARE are plain slab (a glint on the
+    slab between two bodies is ringed by slab) and each core holds at least _CUT_MIN_SIDE_SHARE
+    (the streak runs between them, not into one at a corner)."""
+    x, y, bw, bh = _union_box([cores.box[i], cores.box[j], highlights.box(k)])
+    h, w = cores.labels.shape
+    x0, y0 = max(x - reach_px, 0), max(y - reach_px, 0)
+    x1, y1 = min(x + bw + reach_px, w), min(y + bh + reach_px, h)
+    hl = (highlights.labels[y0:y1, x0:x1] == k).view(np.uint8)
+    ring = (cv2.dilate(hl, _square_kernel(max(reach_px, 1))) > 0) & (hl == 0)
+    n_ring = int(np.count_nonzero(ring))
+    if n_ring == 0:
+        return False
+    win_core = cores.labels[y0:y1, x0:x1]
+    on_slab = np.count_nonzero(ring & slab[y0:y1, x0:x1]) / n_ring
+    side_i = np.count_nonzero(ring & (win_core == i)) / n_ring
+    side_j = np.count_nonzero(ring & (win_core == j)) / n_ring
+    return on_slab <= _CUT_MAX_SLAB_SHARE and min(side_i, side_j) >= _CUT_MIN_SIDE_SHARE
+
+
+_CUT_MAX_SLAB_SHARE = 0.3
+"""Most plain slab around a highlight that cuts a body: only where the streak leaves the body
+(chosen on the hard-proposals design seeds)."""
+
+_CUT_MIN_SIDE_SHARE = 0.2
+"""Least share of the ring around a cutting highlight that each of the two parts holds."""
 
 
 def _join_across_gaps(
