@@ -468,7 +468,10 @@ def _classify(
     highlight: not body, HSV saturation ``(max - min) / max <= highlight_max_saturation``, and
     either brighter than the slab (``max(rgb) > slab value(x, y) + highlight_margin``) or whiter
     (chromaticity farther than the threshold from the slab's, along the segment to white: a
-    highlight on a bright slab or body may be clipped at 255 and not much brighter).
+    highlight on a bright slab or body may be clipped at 255 and not much brighter), and not
+    dark (``max(rgb)`` at least _OCCLUDER_DARKNESS of the slab's value: a dark grey instrument
+    shaft has a grey's chromaticity, but it is no highlight, and as one it was taken for glare
+    that counted as slab in the convexity tests).
     slab: plain slab for certain: chromaticity within the (tighter) slab threshold of the slab's
     and not brighter than the slab. The rest (neither body, highlight nor slab) are the pale
     tones between a body's colour and white, or slab in shade: ambiguous on their own.
@@ -506,6 +509,8 @@ def _classify(
     highlight = (vmax > bright_level) | whiter
     highlight &= vmax - vmin <= cfg.highlight_max_saturation * (vmax + _DENOMINATOR_OFFSET)
     highlight &= ~body
+    # A dark grey (an instrument shaft) is "whiter" by chromaticity but no highlight.
+    highlight &= vmax >= _OCCLUDER_DARKNESS * (bright_level - cfg.highlight_margin)
     if not with_slab:
         return body, highlight
     total *= bg.slab_threshold / bg.threshold
