@@ -49,7 +49,12 @@ near the slab's chromaticity take their strong neighbours' class); the *thin par
 (vessels); a core that is two convex blobs joined at a distance-transform *neck* is split and
 its parts are never joined again (touching bodies of one colour); a highlight bigger than
 every core is *glare* on a wet slab: it links nothing and counts as slab in the convexity
-tests; a core set that is a long thin curve (elongation) is no body.
+tests; a core set that is a long thin curve (elongation) is no body. Two cores of one colour
+also join across a highlight that *cuts* them (ringed by the two cores, little slab around it:
+a streak across a star, which the convexity test cannot join). After step 4, *faint bodies*
+(a colour nearer the slab's than ``min_chroma_distance``: the hard phantoms' tan) are found in
+a second pass at a lower threshold, away from the bodies already found, and refined at that
+threshold; the other bodies' classes are not lowered (that splits them along pale bands).
 
 Each region carries a `caveat` when the method knows it may be wrong: cut by the image
 border, split from a touching body at a neck, or next to a dark neutral occluder (an
@@ -60,9 +65,9 @@ Its measured box accuracy: DESIGN.md, "Measured figures". Limits: two bodies of 
 touching each other stay one region when their union is nearly convex (solidity >= 0.93) or
 one of them is not convex (a star, a blob); a tiny body (< ``fragment_max_share`` of a
 neighbour) is taken for the neighbour's fragment; a body cut in two by an instrument gives two
-regions; a star's thin tips can be lost (shorter box); colours closer to the slab's than
-``min_chroma_distance`` (the ``tan`` of the hard phantoms) are found only in part; blood
-stains are proposed as regions (they are body-like).
+regions; a star's thin tips can be lost (shorter box); a faint body touching another body is
+found only in part (the pass leaves the other body's surroundings to it); blood stains are
+proposed as regions (they are body-like).
 
 Images are (H, W, 3) uint8 RGB; regions and their conventions: analysis/learning/regions.py.
 "Coarse pixels" are pixels of the reduced working image.

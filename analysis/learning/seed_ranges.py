@@ -73,7 +73,10 @@ DESIGN_RANGES = (
         "design",
         "the improved proposals' changes for the hard phantoms (non-convex, touching, "
         "border-cut, occluded bodies, chroma texture) were designed and tuned on these seeds "
-        "of every family of hard_option_families (analysis/twin/scene_generators.py)",
+        "of every family of hard_option_families (analysis/twin/scene_generators.py); so were "
+        "the later ones (faint near-slab bodies, joins across a cutting highlight, thin parts "
+        "kept unless vessel-thin, no dark highlights; on shapes, near_slab, touching, "
+        "instrument, hard_phantoms, vessels_stains, wet_slab)",
     ),
 )
 
