@@ -35,7 +35,7 @@ from pydrake.systems.rendering import MultibodyPositionToGeometryPose
 from pydrake.systems.sensors import CameraConfig, RgbdSensor
 
 from dwellcam.analysis.camera.camera_model import EndoscopeCamera
-from dwellcam.analysis.camera.lens import LensMounting
+from dwellcam.analysis.camera.lens import LensMounting, render_margin
 from dwellcam.analysis.platform.kinematics import StewartGeometry, inverse_kinematics
 from dwellcam.analysis.twin.scene import Lighting, PhantomScene
 from dwellcam.analysis.twin.sprk_sdf import sprk_sdf
@@ -258,10 +258,17 @@ def add_stereo_endoscope(
     `<prefix>_<eye>`. Images are rendered only when a port is evaluated: leave depth and
     label unconnected when they are not needed. `mounting`: an off-nominal lens (rolled,
     tilted, offset, other focal lengths, distortion applied to colour and labels by a
-    `LensDistortion` system; depth stays the pinhole's)."""
+    `LensDistortion` system from a pinhole render widened by `render_margin`, so that the
+    corners show the scene as a real lens's do; depth stays the pinhole's of the image's
+    size)."""
     camera.validate()
     mounting = mounting or LensMounting()
     K = mounting.K(camera.intrinsics)
+    margin = (0, 0, 0, 0)
+    if any(mounting.distortion):
+        margin = render_margin(
+            camera.width_px, camera.height_px, K=K, distortion=mounting.distortion
+        )
     X_WC_left = mounting.X_WC(X_WC_left)
     if not scene_graph.HasRenderer(RENDERER_NAME):
         params = render_engine_params(lighting, renderer or default_renderer())
@@ -273,7 +280,12 @@ def add_stereo_endoscope(
         if eye not in EYES:
             raise ValueError(f"eyes must be among {EYES}, got {eye!r}")
         config = eye_camera_config(camera, poses[eye], eye=eye, prefix=prefix, K=K)
-        color_camera, depth_camera = config.MakeCameras()
+        _, depth_camera = config.MakeCameras()
+        config.width += margin[0] + margin[2]  # colour and labels: the wider pinhole render
+        config.height += margin[1] + margin[3]
+        config.center_x += margin[0]
+        config.center_y += margin[1]
+        color_camera, _ = config.MakeCameras()
         sensor = builder.AddNamedSystem(
             config.name,
             RgbdSensor(
@@ -300,6 +312,7 @@ def add_stereo_endoscope(
                         K=K,
                         distortion=mounting.distortion,
                         labels=kind == "label",
+                        margin=margin,
                     ),
                 )
                 builder.Connect(port, warp.get_input_port())

@@ -165,11 +165,41 @@ def undistort_pixels(
     return np.stack([xy[..., 0] * K[0, 0] + K[0, 2], xy[..., 1] * K[1, 1] + K[1, 2]], -1)
 
 
-def distortion_maps(
+def render_margin(
     width_px: int, height_px: int, *, K: np.ndarray, distortion
+) -> tuple[int, int, int, int]:
+    """(left, top, right, bottom) px the pinhole render must extend beyond the image so
+    that every pixel of the distorted image shows rendered scene: a barrel lens (k1 < 0)
+    sees further out than the pinhole of the same K, and a render of only the image's size
+    would leave black corners no real lens delivers. Found from the ideal pixels of the
+    distorted image's border pixel centres (where the extremes are, for a moderate
+    distortion), plus 2 px for the bilinear interpolation; 0 where the lens sees less."""
+    u = np.arange(width_px) + 0.5
+    v = np.arange(height_px) + 0.5
+    border = np.concatenate(
+        [
+            np.stack([u, np.full_like(u, 0.5)], -1),
+            np.stack([u, np.full_like(u, height_px - 0.5)], -1),
+            np.stack([np.full_like(v, 0.5), v], -1),
+            np.stack([np.full_like(v, width_px - 0.5), v], -1),
+        ]
+    )
+    ideal = undistort_pixels(border, K=K, distortion=distortion)
+    low = np.floor(ideal.min(axis=0)) - 2
+    high = np.ceil(ideal.max(axis=0)) + 2
+    left, top = (int(max(0, -value)) for value in low)
+    right, bottom = int(max(0, high[0] - width_px)), int(max(0, high[1] - height_px))
+    return left, top, right, bottom
+
+
+def distortion_maps(
+    width_px: int, height_px: int, *, K: np.ndarray, distortion, margin: tuple[int, int] = (0, 0)
 ) -> tuple[np.ndarray, np.ndarray]:
     """(map_x, map_y) float32 (H, W) for cv2.remap: the pinhole image's pixel (OpenCV
-    coordinates) that each pixel of the distorted image shows; K in Drake's convention."""
+    coordinates) that each pixel of the distorted image shows; K in Drake's convention (the
+    distorted image's). `margin`: (left, top) px by which the pinhole render extends beyond
+    the image (`render_margin`; its principal point is K's plus this)."""
     u, v = np.meshgrid(np.arange(width_px) + 0.5, np.arange(height_px) + 0.5)
     ideal = undistort_pixels(np.stack([u, v], -1), K=K, distortion=distortion) - 0.5
+    ideal = ideal + np.asarray(margin, dtype=float)
     return ideal[..., 0].astype(np.float32), ideal[..., 1].astype(np.float32)
