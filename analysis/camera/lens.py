@@ -173,7 +173,8 @@ def render_margin(
     sees further out than the pinhole of the same K, and a render of only the image's size
     would leave black corners no real lens delivers. Found from the ideal pixels of the
     distorted image's border pixel centres (where the extremes are, for a moderate
-    distortion), plus 2 px for the bilinear interpolation; 0 where the lens sees less."""
+    distortion), so that the bilinear reads stay within the render; 0 where the lens sees
+    less."""
     u = np.arange(width_px) + 0.5
     v = np.arange(height_px) + 0.5
     border = np.concatenate(
@@ -184,11 +185,10 @@ def render_margin(
             np.stack([np.full_like(v, width_px - 0.5), v], -1),
         ]
     )
-    ideal = undistort_pixels(border, K=K, distortion=distortion)
-    low = np.floor(ideal.min(axis=0)) - 2
-    high = np.ceil(ideal.max(axis=0)) + 2
-    left, top = (int(max(0, -value)) for value in low)
-    right, bottom = int(max(0, high[0] - width_px)), int(max(0, high[1] - height_px))
+    ideal = undistort_pixels(border, K=K, distortion=distortion) - 0.5  # OpenCV's pixels
+    low, high = ideal.min(axis=0), ideal.max(axis=0) - [width_px - 1, height_px - 1]
+    left, top = (math.ceil(max(0.0, -value)) for value in low)
+    right, bottom = (math.ceil(max(0.0, value)) for value in high)
     return left, top, right, bottom
 
 

@@ -14,8 +14,8 @@ def test_a_barrel_lens_needs_a_margin_that_covers_every_pixel():
     assert min(left, top, right, bottom) > 0
     map_x, map_y = distortion_maps(320, 180, K=K, distortion=barrel, margin=(left, top))
     # every output pixel reads inside the widened render, bilinear neighbours included
-    assert map_x.min() >= 0 and map_x.max() <= 320 + left + right - 2
-    assert map_y.min() >= 0 and map_y.max() <= 180 + top + bottom - 2
+    assert map_x.min() >= 0 and map_x.max() <= 320 + left + right - 1
+    assert map_y.min() >= 0 and map_y.max() <= 180 + top + bottom - 1
     unpadded_x, _ = distortion_maps(320, 180, K=K, distortion=barrel)
     assert unpadded_x.min() < 0  # without it the corners would read outside: black
 
