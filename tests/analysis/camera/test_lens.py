@@ -1,7 +1,5 @@
 """render_margin: how far the pinhole render must reach for a distorting lens's image."""
 
-import numpy as np
-
 from dwellcam.analysis.camera.camera_model import EndoscopeCamera
 from dwellcam.analysis.camera.lens import distortion_maps, render_margin
 
