@@ -23,6 +23,7 @@ import numpy as np
 from pydrake.systems.analysis import Simulator
 
 from dwellcam.analysis.camera.camera_model import EndoscopeCamera
+from dwellcam.analysis.camera.lens import LensMounting
 from dwellcam.analysis.control.clutch import ClutchConfig
 from dwellcam.analysis.control.guard import GuardConfig
 from dwellcam.analysis.demonstrations.dataset import (
@@ -77,6 +78,13 @@ class RecordingConfig:
     stereo: bool = False
     """Also render and save the right eye (nothing in the learning pipeline reads it: it
     costs a render, its camera effects and a PNG per demonstration)."""
+    mounting: LensMounting = dataclasses.field(default_factory=LensMounting)
+    """The rendered lens as it really is (SimulatedEndoscope.mounting: an off-nominal
+    endoscope); the expert centres what this lens sees and the masks come from its render
+    labels."""
+    calibration_file: str = ""
+    """The camera's calibration (SimulatedEndoscope.calibration_file): the recording's
+    camera record, hence its scoring; empty: the nominal camera."""
 
     def with_image_size(self, width_px: int, height_px: int) -> "RecordingConfig":
         return dataclasses.replace(self, camera=self.camera.with_size(width_px, height_px))
@@ -161,20 +169,24 @@ def camera_meta(station, *, image_size: tuple[int, int] | None = None) -> dict:
 
 
 def ground_truth_bodies(
-    scene, camera, X_WC, X_WP, *, targets, label_image=None, labels=None
+    scene, camera, X_WC, X_WP, *, targets, label_image=None, labels=None, pinhole=True
 ) -> tuple[list[dict], dict]:
     """The dataset's body records and masks: the analytic ground truth of analysis/twin/scene,
     or, where bodies can hide each other (overlapping bodies, an instrument shaft) and a
     rendered `label_image` with its body -> label map is given, the label image's masks and
-    boxes (the analytic centres kept)."""
+    boxes (the analytic centres kept). `pinhole` False (an off-nominal lens: rolled,
+    tilted, distorting, which the analytic pinhole of `camera` at X_WC does not image): all
+    from the label image, centres the masks' centroids."""
     truths = ground_truth(scene, camera, X_WC, X_WP)
-    hidden = bool(scene.allow_overlap) or scene.instrument is not None
+    hidden = bool(scene.allow_overlap) or scene.instrument is not None or not pinhole
     if hidden and label_image is not None:
-        centres = {t.name: t.center_px for t in truths}
+        centres = {t.name: t.center_px for t in truths} if pinhole else None
         by_name = {
             t.name: t for t in ground_truth_from_labels(label_image, labels, centers_px=centres)
         }
         truths = [by_name[body.name] for body in scene.bodies]
+    elif not pinhole:
+        raise ValueError("ground_truth_bodies: an off-nominal lens needs the label image")
     bodies, masks = [], {}
     for body, truth in zip(scene.bodies, truths, strict=True):
         if truth.box_xywh_px is None:
@@ -227,13 +239,19 @@ def render_demonstration(
         guard=config.guard,
         camera=config.camera,
         geometry=geometry,
+        mounting=config.mounting,
     )
     scenario = TeleopScenario(
         mtm=ScriptedMtm(script=plan.script),
         clutch=config.clutch,
         guard=config.guard,
         platform=SimulatedPlatform(servos=config.servos, period=config.platform_period),
-        camera=SimulatedEndoscope(camera=config.camera, stereo=config.stereo),
+        camera=SimulatedEndoscope(
+            camera=config.camera,
+            stereo=config.stereo,
+            mounting=config.mounting,
+            calibration_file=config.calibration_file,
+        ),
         scene=generated.scene,
         control_period=config.control_period,
         duration=plan.duration,
@@ -253,7 +271,8 @@ def render_demonstration(
     )
     X_WP = diagram.GetOutputPort("X_BP_measured").Eval(context).GetAsMatrix4()
     scene = generated.scene
-    hidden = bool(scene.allow_overlap) or scene.instrument is not None
+    pinhole = config.mounting.is_nominal
+    hidden = bool(scene.allow_overlap) or scene.instrument is not None or not pinhole
     bodies, masks = ground_truth_bodies(
         scene,
         config.camera,
@@ -264,6 +283,7 @@ def render_demonstration(
         if hidden
         else None,
         labels=station.labels,
+        pinhole=pinhole,
     )
     sampler = TrajectorySampler()
     steps = math.floor(plan.duration / config.sample_period + 1e-9) + 1

@@ -7,6 +7,7 @@ writes every result."""
 
 import argparse
 import contextlib
+import dataclasses
 from pathlib import Path
 
 from dwellcam.analysis.demonstrations.dataset import DatasetWriter
@@ -15,6 +16,7 @@ from dwellcam.analysis.learning.experiments import EXPERIMENTS
 from dwellcam.analysis.twin.scene_generators import PRESETS, preset
 from dwellcam.diagrams.cluster import connect
 from dwellcam.diagrams.recorder import RecordingConfig, demonstration_name, record_dataset
+from dwellcam.diagrams.scenario import AutocamScenario, SimulatedEndoscope, load_scenario
 
 
 def image_size(text: str) -> tuple[int, int]:
@@ -92,6 +94,24 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="also render and save the right eye (the learning pipeline reads the left only)",
     )
     parser.add_argument(
+        "--camera-scenario",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="record through this scenario's simulated endoscope: its mounting (an "
+        "off-nominal lens) and calibration_file (the recordings' pixel mapping, hence their "
+        "scoring), e.g. models/scenarios/autocam_offnominal_sim.yaml; --image-size still sets "
+        "the size (default: the nominal endoscope)",
+    )
+    parser.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="YAML",
+        help="override --camera-scenario's fields, e.g. "
+        "--set 'camera: !SimulatedEndoscope {calibration_file: calibration.yaml}'",
+    )
+    parser.add_argument(
         "--resume",
         action="store_true",
         help="continue an interrupted recording: keep finished demonstrations",
@@ -113,9 +133,27 @@ def run(args: argparse.Namespace) -> int:
     config = RecordingConfig(
         generation=preset(args.preset), expert=expert_preset(args.expert), stereo=args.stereo
     ).with_image_size(*args.image_size)
+    if args.camera_scenario is not None:
+        config = with_scenario_camera(config, args.camera_scenario, overrides=args.set)
+    elif args.set:
+        raise SystemExit("dwellcam record: --set overrides --camera-scenario's fields")
     with open_cluster(args) as client:
         names = record_dataset(
             config, experiment=args.experiment, seeds=seeds, out=args.out, client=client
         )
     print(f"{len(names)} demonstrations of experiment {args.experiment} in {args.out}")
     return 0
+
+
+def with_scenario_camera(
+    config: RecordingConfig, path: Path, *, overrides: list[str]
+) -> RecordingConfig:
+    """The recording through a scenario's simulated endoscope (its mounting and calibration),
+    at the recording's image size."""
+    scenario = load_scenario(path, schema=AutocamScenario, overrides=overrides)
+    camera = scenario.camera
+    if not isinstance(camera, SimulatedEndoscope):
+        raise SystemExit(f"dwellcam record: {path} has no simulated endoscope (camera:)")
+    return dataclasses.replace(
+        config, mounting=camera.mounting, calibration_file=camera.calibration_file
+    )

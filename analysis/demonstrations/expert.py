@@ -59,6 +59,7 @@ import math
 import numpy as np
 
 from dwellcam.analysis.camera.camera_model import EndoscopeCamera
+from dwellcam.analysis.camera.lens import LensMounting
 from dwellcam.analysis.common.config import Config, fail, setting
 from dwellcam.analysis.common.draws import integers as _integers
 from dwellcam.analysis.common.draws import uniform as _uniform
@@ -863,14 +864,20 @@ def centring_pans(
     *,
     camera: EndoscopeCamera | None = None,
     geometry: StewartGeometry | None = None,
+    mounting: LensMounting | None = None,
 ) -> dict[str, np.ndarray]:
     """Body name -> the platform offsets (x, y, m) that put its centre on the left lens's
     optical axis: f - p, with f where the axis meets the plane at home and p the body's
-    (x, y) in P."""
+    (x, y) in P. `mounting`: the lens as it really is (tilted, offset): the expert centres
+    what it sees, whatever the pixel mapping believes."""
     camera = camera or EndoscopeCamera()
     geometry = geometry or StewartGeometry.sprk()
-    X_WC = camera.X_WC(generated.scene.plane_height_W_at_home(geometry))
-    focal = X_WC[:2, 3]
+    plane_height_W = generated.scene.plane_height_W_at_home(geometry)
+    X_WC = camera.X_WC(plane_height_W)
+    if mounting is not None:
+        X_WC = mounting.X_WC(X_WC)
+    origin, axis = X_WC[:3, 3], X_WC[:3, 2]
+    focal = (origin + (plane_height_W - origin[2]) / axis[2] * axis)[:2]
     return {b.name: focal - np.asarray(b.position, dtype=float) for b in generated.scene.bodies}
 
 
@@ -883,10 +890,12 @@ def plan_demonstration(
     guard: GuardConfig,
     camera: EndoscopeCamera | None = None,
     geometry: StewartGeometry | None = None,
+    mounting: LensMounting | None = None,
 ) -> ExpertPlan:
     """The scripted expert's demonstration of a generated scene (module docstring). The same
     inputs and seed give the same plan. camera, geometry: defaults `EndoscopeCamera()`,
-    `StewartGeometry.sprk()` (they place the optical axis)."""
+    `StewartGeometry.sprk()` (they place the optical axis); mounting: an off-nominal lens
+    (`centring_pans`)."""
     config = config.validate()
     clutch = clutch.validate()
     guard = guard.validate()
@@ -897,7 +906,7 @@ def plan_demonstration(
     if missing:
         raise ValueError(f"plan_demonstration: targets {missing} are not bodies of the scene")
     rng = np.random.default_rng([int(seed), _PLAN_STREAM])
-    pans = centring_pans(generated, camera=camera, geometry=geometry)
+    pans = centring_pans(generated, camera=camera, geometry=geometry, mounting=mounting)
     high = np.asarray(guard.half_range[:2], dtype=float) - config.guard_margin
     for name in generated.targets:
         if np.any(np.abs(pans[name]) > high + _ROUND_OFF):
