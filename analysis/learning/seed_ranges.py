@@ -103,6 +103,14 @@ REPORT_RANGES = {
             "the proposals' box accuracy (benchmarks/scene_box_accuracy.py)",
         ),
         SeedRange(
+            "camera-learning",
+            6_000_000,
+            7_000_000,
+            "report",
+            "learning through the off-nominal camera against the nominal one (README "
+            '"Calibrating the camera"): training demonstrations from the start, test after',
+        ),
+        SeedRange(
             "label-noise",
             4_000_000,
             5_000_000,

@@ -1,5 +1,7 @@
 """Recording demonstrations through the full Diagram, into the dataset format."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 from pydrake.systems.analysis import Simulator
@@ -93,3 +95,21 @@ def test_bodies_under_an_instrument_get_the_label_images_masks(tmp_path):
     assert hidden, "the shaft hides part of a body"
     for body in demo.bodies:  # what is seen lies inside the body's analytic outline
         assert (body.mask & ~analytic[body.name]).sum() <= 0.05 * body.mask.sum()
+
+
+def test_an_offnominal_lens_records_the_masks_it_renders(tmp_path):
+    from dwellcam.analysis.camera.lens import LensMounting
+
+    mounting = LensMounting(
+        roll_deg=20.0, tilt_deg=[2.0, -1.5], focal_scale=[1.03, 0.97], distortion=[-0.25, 0.1]
+    )
+    config = dataclasses.replace(SMALL, mounting=mounting)
+    demo = load_demonstration(tmp_path / record_demonstration(config, 1, 0, tmp_path))
+    scene = PhantomScene.loads(demo.meta["scene_yaml"])
+    camera = SimulatedEndoscope(camera=SMALL.camera, mounting=mounting)
+    station = build_teleop(TeleopScenario(camera=camera, scene=scene))
+    context = Simulator(station.diagram).get_context()
+    labels = station.diagram.GetOutputPort("label_image_left").Eval(context).data[..., 0]
+    assert demo.bodies
+    for body in demo.bodies:  # the rolled, distorted lens's masks, not the pinhole's
+        assert np.array_equal(body.mask, labels == station.labels[body.name]), body.name

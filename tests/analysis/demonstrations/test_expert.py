@@ -250,3 +250,21 @@ def test_yaml_round_trips_and_validation():
     ]:
         with pytest.raises(ValueError, match=field):
             dataclasses.replace(CONFIG, **{field: value}).validate()
+
+
+def test_the_expert_centres_on_the_axis_of_the_lens_as_mounted():
+    from dwellcam.analysis.camera.camera_model import EndoscopeCamera
+    from dwellcam.analysis.camera.lens import LensMounting
+    from dwellcam.analysis.platform.kinematics import StewartGeometry
+
+    generated = _far_scene()
+    mounting = LensMounting(roll_deg=20.0, tilt_deg=[1.0, 2.0], offset=[0.0008, -0.0005, 0.0])
+    pan = centring_pans(generated, mounting=mounting)["far"]
+    plane = generated.scene.plane_height_W_at_home(StewartGeometry.sprk())
+    X_WC = mounting.X_WC(EndoscopeCamera().X_WC(plane))
+    body = next(b for b in generated.scene.bodies if b.name == "far")
+    centre = np.array([*(np.asarray(body.position)[:2] + pan), plane])
+    ray = centre - X_WC[:3, 3]
+    assert np.linalg.norm(np.cross(ray / np.linalg.norm(ray), X_WC[:3, 2])) < 1e-9  # on axis
+    nominal = centring_pans(generated)["far"]
+    assert np.linalg.norm(pan - nominal) > 0.002  # 0.9 mm offset + 50 mm x tan(2.2 deg)
