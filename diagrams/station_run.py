@@ -250,6 +250,10 @@ class _RunRecording(RunObserver):
             image = ports.GetOutputPort("color_image_right").Eval(context)
             self.right = np.array(image.data[..., :3])
         self.X_WP = ports.GetOutputPort("X_BP_measured").Eval(context).GetAsMatrix4()
+        self.labels = None  # an off-nominal twin lens: its masks from the render labels
+        camera = self.scenario.camera
+        if isinstance(camera, SimulatedEndoscope) and not camera.mounting.is_nominal:
+            self.labels = np.array(ports.GetOutputPort("label_image_left").Eval(context).data)
         self.sampler.sample(ports, context)
 
     def stepped(self, context) -> bool:
@@ -275,6 +279,9 @@ class _RunRecording(RunObserver):
                 station.X_WC["left"],
                 self.X_WP,
                 targets=generated.targets if generated is not None else [],
+                label_image=self.labels,
+                labels=station.labels,
+                pinhole=self.labels is None,
             )
             if generated is not None:  # the learner's first images, as scripted ones
                 left, right = first_images(generated, left=left, right=right)
