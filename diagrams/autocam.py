@@ -315,6 +315,7 @@ def evaluate_autocam(
     generation=None,
     planner: PlannerConfig | None = None,
     camera_effects: bool = True,
+    scenes_in_lens_view: bool = True,
 ) -> list[AutocamTrial]:
     """Runs the autocam on new scenes (scene generator seeds) of one experiment and judges
     each: the right body chosen first and centred (render labels at the end of the first
@@ -324,7 +325,10 @@ def evaluate_autocam(
     As recording does: the scenes are the experiment's held-out kind by default
     (`generalisation_config` of its scene preset: other counts and light) and the proposer
     sees the scene's camera effects (gain, white balance, blur, noise); `camera_effects`
-    False leaves the image as rendered."""
+    False leaves the image as rendered. The bodies lie in the view of the lens as mounted
+    (an off-nominal one's: the kind of scene the nominal camera is judged on, every body
+    whole in the image); `scenes_in_lens_view` False places them in the nominal lens's view,
+    which a rolled, tilted or offset lens cuts at its border."""
     from dwellcam.analysis.learning.experiments import EXPERIMENTS
     from dwellcam.analysis.twin.scene_generators import preset
     from dwellcam.analysis.twin.task_scenes import generalisation_config, generate_task_scene
@@ -340,7 +344,11 @@ def evaluate_autocam(
     trials = []
     for seed in seeds:
         generated = generate_task_scene(
-            experiment, seed, config=generation, camera=camera_config.camera
+            experiment,
+            seed,
+            config=generation,
+            camera=camera_config.camera,
+            mounting=camera_config.mounting if scenes_in_lens_view else None,
         )
         scenario = AutocamScenario(
             scene=generated.scene,

@@ -56,6 +56,7 @@ import typing
 import numpy as np
 
 from dwellcam.analysis.camera.camera_model import EndoscopeCamera, plane_to_pixels
+from dwellcam.analysis.camera.lens import LensMounting
 from dwellcam.analysis.common.config import Config, fail, setting
 from dwellcam.analysis.common.draws import integers as _integers
 from dwellcam.analysis.common.draws import uniform as _uniform
@@ -703,8 +704,9 @@ class _Placer:
         focal_xy: np.ndarray,
         half_view: np.ndarray,
         tries: int,
+        K: np.ndarray | None = None,
     ):
-        self.K = camera.intrinsics
+        self.K = camera.intrinsics if K is None else np.asarray(K, dtype=float)
         self.X_WC = X_WC
         self.p_WP = np.array([0.0, 0.0, home_height])
         self.plane_height_P = plane_height_P
@@ -891,13 +893,17 @@ def generate_scene(
     camera: EndoscopeCamera | None = None,
     geometry: StewartGeometry | None = None,
     guard: GuardConfig | None = None,
+    mounting: LensMounting | None = None,
 ) -> GeneratedScene:
     """A random scene of one of the paper's experiments (module docstring); the same
     (experiment, seed, config) always gives the same scene.
 
     config: default the ``paper`` preset (`SceneGenerationConfig()`); camera, geometry, guard:
     defaults `EndoscopeCamera()`, `StewartGeometry.sprk()`, `GuardConfig()` (they set the
-    image bounds and the centrable range). Raises ValueError when the bodies cannot be placed.
+    image bounds and the centrable range). `mounting`: keep the bodies in the view of this
+    off-nominal lens (rolled, tilted, offset, its focal lengths; checked as a pinhole, which a
+    barrel lens's image only widens) instead of the nominal one's. Raises ValueError when
+    the bodies cannot be placed.
     """
     _check_experiment_and_seed(experiment, seed)
     config = (config if config is not None else SceneGenerationConfig()).validate()
@@ -912,7 +918,9 @@ def generate_scene(
     specs = _body_specs(experiment, config, streams.specs, streams.hard)
     _appearance(specs, config, experiment, streams.appearance)
     _scale_and_flag(specs, hard, scale, streams.hard)
-    placer = _placer_at_home(config, camera=camera, geometry=geometry, guard=guard, where=where)
+    placer = _placer_at_home(
+        config, camera=camera, geometry=geometry, guard=guard, where=where, mounting=mounting
+    )
     names = _names(specs)
     _check_room(specs, names, placer, image_margin=config.image_margin, where=where)
     placed = _lay_out(
@@ -1059,14 +1067,23 @@ def _placer_at_home(
     geometry: StewartGeometry,
     guard: GuardConfig,
     where: str,
+    mounting: LensMounting | None = None,
 ) -> _Placer:
     """The placer for a scene: the left image's bounds at home (with image_margin to spare),
     the centres the guard can centre, and the gap bodies keep (at least the scene's)."""
     base = PhantomScene(slab=dataclasses.replace(config.slab))  # for the plane heights and gap
-    X_WC = camera.X_WC(base.plane_height_W_at_home(geometry))
+    plane_height_W = base.plane_height_W_at_home(geometry)
+    X_WC = camera.X_WC(plane_height_W)
     mx, my = camera.metres_per_pixel
-    focal_xy = X_WC[:2, 3].copy()  # where the left lens's axis meets the plane, in W (= P at home)
     half_view = np.array([camera.fov_width, camera.fov_height]) / 2 - config.image_margin
+    K = None
+    if mounting is not None:  # the view of the lens as mounted: its box on the plane bounds it
+        X_WC, K = mounting.X_WC(X_WC), mounting.K(camera.intrinsics)
+        scale = camera.intrinsics[[0, 1], [0, 1]] / K[[0, 1], [0, 1]]
+        half_view = np.abs(X_WC[:2, :2]) @ (half_view * scale)
+    origin, axis = X_WC[:3, 3], X_WC[:3, 2]
+    # where the left lens's axis meets the plane, in W (= P at home)
+    focal_xy = (origin + (plane_height_W - origin[2]) / axis[2] * axis)[:2]
     box_low, box_high = _centrable_box(
         config, guard, focal_xy=focal_xy, half_view=half_view, where=where
     )
@@ -1082,6 +1099,7 @@ def _placer_at_home(
         focal_xy=focal_xy,
         half_view=half_view,
         tries=config.tries_per_body,
+        K=K,
     )
 
 

@@ -29,6 +29,7 @@ import dataclasses
 import numpy as np
 
 from dwellcam.analysis.camera.camera_model import EndoscopeCamera
+from dwellcam.analysis.camera.lens import LensMounting
 from dwellcam.analysis.common.draws import uniform as _uniform
 from dwellcam.analysis.control.guard import GuardConfig
 from dwellcam.analysis.platform.kinematics import StewartGeometry
@@ -89,11 +90,13 @@ def generate_task_scene(
     camera: EndoscopeCamera | None = None,
     geometry: StewartGeometry | None = None,
     guard: GuardConfig | None = None,
+    mounting: LensMounting | None = None,
 ) -> GeneratedScene:
-    """The scene of (experiment, seed) under a generator configuration (module docstring)."""
+    """The scene of (experiment, seed) under a generator configuration (module docstring);
+    `mounting`: bodies in an off-nominal lens's view (`generate_scene`)."""
     task_of(experiment)
     config = config or SceneGenerationConfig()
-    kwargs = dict(camera=camera, geometry=geometry, guard=guard)
+    kwargs = dict(camera=camera, geometry=geometry, guard=guard, mounting=mounting)
     if experiment in TASKS:
         return generate_scene(experiment, seed, config=config, **kwargs)
     base_config = dataclasses.replace(config)
