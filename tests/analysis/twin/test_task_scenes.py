@@ -1,5 +1,6 @@
 """Scenes of the experiments beyond the paper's: what decides the target, and nothing else."""
 
+import numpy as np
 import pytest
 
 from dwellcam.analysis.twin.scene_generators import generate_scene, preset
@@ -36,3 +37,43 @@ def test_size_scenes_differ_only_in_size():
         for b in g.scene.bodies:
             if b is not target:
                 assert 0.6 * target.size[0] - 1e-12 <= b.size[0] <= 0.8 * target.size[0] + 1e-12
+
+
+def test_scenes_in_an_offnominal_lens_view_keep_every_body_whole_in_it():
+    from dwellcam.analysis.camera.camera_model import EndoscopeCamera, plane_to_pixels
+    from dwellcam.analysis.camera.lens import LensMounting, distort_pixels
+    from dwellcam.analysis.platform.kinematics import StewartGeometry
+    from dwellcam.analysis.twin.scene import body_outline_points_P
+
+    mounting = LensMounting(
+        roll_deg=20.0,
+        tilt_deg=[2.0, -1.5],
+        offset=[0.0008, -0.0005, 0.0007],
+        focal_scale=[1.03, 0.97],
+        distortion=[-0.25, 0.1, 0.0, 0.0, 0.0],
+    )
+    from dwellcam.analysis.learning.experiments import EXPERIMENTS
+    from dwellcam.analysis.twin.task_scenes import generalisation_config
+
+    camera, geometry = EndoscopeCamera(), StewartGeometry.sprk()
+    K = mounting.K(camera.intrinsics)
+    held_out = generalisation_config(1, preset(EXPERIMENTS[1].scenes))  # autocam --evaluate's
+    cut = {True: 0, False: 0}
+    for seed in (3_000_001, 3_000_002, 3_000_006):  # autocam --evaluate scenes that were cut
+        for in_view in (True, False):
+            mount = mounting if in_view else None
+            scene = generate_task_scene(1, seed, config=held_out, mounting=mount).scene
+            X_WC = mounting.X_WC(camera.X_WC(scene.plane_height_W_at_home(geometry)))
+            for body in scene.bodies:
+                points = body_outline_points_P(body, scene.plane_height_P) + [
+                    0,
+                    0,
+                    geometry.home_height,
+                ]
+                uv = distort_pixels(
+                    plane_to_pixels(points, K=K, X_WC=X_WC), K=K, distortion=mounting.distortion
+                )
+                whole = np.all(uv >= 0) and np.all(uv <= [camera.width_px, camera.height_px])
+                cut[in_view] += not whole
+    assert cut[True] == 0
+    assert cut[False] > 0  # placed in the nominal view, the rolled lens cuts some
