@@ -1,10 +1,21 @@
-"""How far a fitted lens is from the true one: what the calibration tests assert on."""
+"""The off-nominal lens of the calibration tests, and how far a fitted lens is from the true
+one: what those tests assert on."""
 
 import math
 
 import numpy as np
 
-from dwellcam.analysis.camera.lens import angle_between
+from dwellcam.analysis.camera.lens import LensMounting, angle_between
+
+OFFNOMINAL_MOUNTING = LensMounting(
+    roll_deg=20.0,
+    tilt_deg=[2.0, -1.5],
+    offset=[0.0008, -0.0005, 0.0007],
+    focal_scale=[1.03, 0.97],
+    distortion=[-0.25, 0.1, 0.0, 0.0, 0.0],
+)
+"""A rolled, tilted, offset lens with focal lengths 3 % off and barrel distortion (the one in
+models/scenarios/autocam_offnominal_sim.yaml)."""
 
 
 def lens_errors(lens, X_true: np.ndarray, K_true: np.ndarray) -> tuple[float, float, float]:

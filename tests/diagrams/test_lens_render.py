@@ -10,21 +10,15 @@ import numpy as np
 import pytest
 
 from dwellcam.analysis.camera.camera_model import EndoscopeCamera
-from dwellcam.analysis.camera.lens import LensMounting
 from dwellcam.analysis.learning.viewpoint_model import improved_pipeline
 from dwellcam.analysis.twin.image_effects import ImageEffects, apply_camera_effects
 from dwellcam.analysis.twin.scene import PhantomScene
 from dwellcam.diagrams.twin import build_scene_preview
+from tests.lens_errors import OFFNOMINAL_MOUNTING
 
 pytestmark = pytest.mark.render
 
-MOUNTING = LensMounting(
-    roll_deg=20.0,
-    tilt_deg=[2.0, -1.5],
-    offset=[0.0008, -0.0005, 0.0007],
-    focal_scale=[1.03, 0.97],
-    distortion=[-0.25, 0.1, 0.0, 0.0, 0.0],
-)
+MOUNTING = OFFNOMINAL_MOUNTING
 EFFECTS = ImageEffects(blur_sigma_px=2.5, noise_sigma=6.0)
 """The strongest blur and noise of the experiments' held-out scenes."""
 

@@ -12,7 +12,6 @@ import pytest
 
 from dwellcam.analysis.camera.calibration import CameraCalibration
 from dwellcam.analysis.camera.camera_model import EndoscopeCamera
-from dwellcam.analysis.camera.lens import LensMounting
 from dwellcam.analysis.common.yaml_files import dump_yaml
 from dwellcam.analysis.control.viewpoint_planning import PlannerConfig
 from dwellcam.analysis.learning.features import feature_names
@@ -22,17 +21,11 @@ from dwellcam.analysis.twin.scene import ForeignBody, PhantomScene
 from dwellcam.cli import main
 from dwellcam.diagrams.autocam import CENTRING_TOLERANCE_PX_1080P, build_autocam, run_autocam
 from dwellcam.diagrams.scenario import AutocamScenario, SimulatedEndoscope
-from tests.lens_errors import lens_errors
+from tests.lens_errors import OFFNOMINAL_MOUNTING, lens_errors
 
 pytestmark = pytest.mark.render
 
-MOUNTING = LensMounting(
-    roll_deg=20.0,
-    tilt_deg=[2.0, -1.5],
-    offset=[0.0008, -0.0005, 0.0007],
-    focal_scale=[1.03, 0.97],
-    distortion=[-0.25, 0.1, 0.0, 0.0, 0.0],
-)
+MOUNTING = OFFNOMINAL_MOUNTING
 
 
 def true_lenses(camera: EndoscopeCamera, plane_height_W: float):

@@ -19,24 +19,17 @@ from dwellcam.analysis.camera.calibration import (
 from dwellcam.analysis.camera.camera_model import EndoscopeCamera
 from dwellcam.analysis.camera.charuco import CharucoBoardSpec
 from dwellcam.analysis.camera.lens import (
-    LensMounting,
     distort_pixels,
     pose,
     rotation_rpy,
     undistort_pixels,
 )
-from tests.lens_errors import lens_errors
+from tests.lens_errors import OFFNOMINAL_MOUNTING, lens_errors
 
 HOME = 0.0635
 PLANE_P = 0.008
 HALF_RANGE = [0.006, 0.006, 0.002, math.radians(3), math.radians(3), math.radians(4)]
-MOUNTING = LensMounting(
-    roll_deg=20.0,
-    tilt_deg=[2.0, -1.5],
-    offset=[0.0008, -0.0005, 0.0007],
-    focal_scale=[1.03, 0.97],
-    distortion=[-0.25, 0.1, 0.0, 0.0, 0.0],
-)
+MOUNTING = OFFNOMINAL_MOUNTING
 
 
 def platform_pose(offset) -> np.ndarray:

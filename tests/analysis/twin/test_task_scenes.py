@@ -41,17 +41,12 @@ def test_size_scenes_differ_only_in_size():
 
 def test_scenes_in_an_offnominal_lens_view_keep_every_body_whole_in_it():
     from dwellcam.analysis.camera.camera_model import EndoscopeCamera, plane_to_pixels
-    from dwellcam.analysis.camera.lens import LensMounting, distort_pixels
+    from dwellcam.analysis.camera.lens import distort_pixels
     from dwellcam.analysis.platform.kinematics import StewartGeometry
     from dwellcam.analysis.twin.scene import body_outline_points_P
+    from tests.lens_errors import OFFNOMINAL_MOUNTING
 
-    mounting = LensMounting(
-        roll_deg=20.0,
-        tilt_deg=[2.0, -1.5],
-        offset=[0.0008, -0.0005, 0.0007],
-        focal_scale=[1.03, 0.97],
-        distortion=[-0.25, 0.1, 0.0, 0.0, 0.0],
-    )
+    mounting = OFFNOMINAL_MOUNTING
     from dwellcam.analysis.learning.experiments import EXPERIMENTS
     from dwellcam.analysis.twin.task_scenes import generalisation_config
 
